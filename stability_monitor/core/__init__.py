@@ -1,0 +1,27 @@
+"""The ROS-free core: numpy and Pinocchio only (no rclpy, no message packages, no rosbags)."""
+
+from .errors import ConfigError, InputError, ModelError, StabilityMonitorError
+from .model import RobotModel
+from .monitor import MARGIN_POINTS, StabilityMonitor, StabilityResult
+from .params import ContactParams, Params, load_params, params_from_flat
+from .samples import InputAligner, JointStateSample, OdometrySample, Sample, WrenchSample
+
+__all__ = [
+    'MARGIN_POINTS',
+    'ConfigError',
+    'ContactParams',
+    'InputAligner',
+    'InputError',
+    'JointStateSample',
+    'ModelError',
+    'OdometrySample',
+    'Params',
+    'RobotModel',
+    'Sample',
+    'StabilityMonitor',
+    'StabilityMonitorError',
+    'StabilityResult',
+    'WrenchSample',
+    'load_params',
+    'params_from_flat',
+]

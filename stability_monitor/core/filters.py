@@ -1,0 +1,90 @@
+"""Causal estimators: a filtered differentiator and contact detection with hysteresis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class Differentiator:
+    """Backward difference followed by a first-order low-pass, for irregular sampling.
+
+    For a sample ``x_k`` at time ``t_k`` with ``dt = t_k - t_{k-1} > 0``:
+    ``d_k = (x_k - x_{k-1}) / dt``, ``y_k = y_{k-1} + alpha (d_k - y_{k-1})``,
+    ``alpha = dt / (tau + dt)``, ``tau = 1 / (2 pi f_c)`` (backward-Euler discretisation of
+    ``tau y' + y = d``). The estimate lags the true derivative by ``tau + dt / 2``: ``tau``
+    from the low-pass (exact for a ramp at any ``dt``) and half a step from the backward
+    difference. At 1 kHz with ``f_c = 50 Hz`` that is 3.18 + 0.5 = 3.7 ms (measured in
+    ``test_filters.py``).
+
+    Args:
+        cutoff: Cut-off frequency ``f_c`` of the low-pass [Hz].
+    """
+
+    def __init__(self, cutoff: float) -> None:
+        if not cutoff > 0.0:
+            raise ValueError(f'cutoff must be positive [Hz], got {cutoff}')
+        self.tau = 1.0 / (2.0 * math.pi * cutoff)
+        self._last: np.ndarray | None = None
+        self._estimate: np.ndarray | None = None
+
+    @property
+    def lag(self) -> float:
+        """Lag of the low-pass [s]; the backward difference adds half a sampling period."""
+        return self.tau
+
+    def reset(self) -> None:
+        """Forget the history (after a time jump)."""
+        self._last = None
+        self._estimate = None
+
+    def update(self, x: np.ndarray, dt: float) -> np.ndarray | None:
+        """Add a sample and return the derivative estimate.
+
+        Args:
+            x: Sample, any shape.
+            dt: Time since the previous sample [s]; ignored for the first one. A sample with
+                ``dt <= 0`` (duplicate stamp) leaves the estimate unchanged.
+
+        Returns:
+            The derivative estimate [unit of x / s], or None until two samples were seen.
+        """
+        if self._last is None:
+            self._last = np.array(x, dtype=float)
+            return None
+        if dt <= 0.0:
+            return self._estimate
+        derivative = (x - self._last) / dt
+        self._last = np.array(x, dtype=float)
+        if self._estimate is None:
+            self._estimate = derivative
+        else:
+            alpha = dt / (self.tau + dt)
+            self._estimate = self._estimate + alpha * (derivative - self._estimate)
+        return self._estimate
+
+
+class ContactDetector:
+    """Contact state from the normal force, with hysteresis.
+
+    The contact becomes active when the normal force exceeds ``threshold`` and is released
+    when it falls below ``release_ratio * threshold``.
+
+    Args:
+        threshold: Normal force that makes the contact active [N].
+        release_ratio: Fraction of ``threshold`` below which it is released, in (0, 1].
+    """
+
+    def __init__(self, threshold: float, release_ratio: float) -> None:
+        self.threshold = threshold
+        self.release = threshold * release_ratio
+        self.active = False
+
+    def update(self, normal_force: float) -> bool:
+        """Update with the normal force [N] (positive: pushing the robot away from the surface)."""
+        if self.active:
+            self.active = normal_force >= self.release
+        else:
+            self.active = normal_force > self.threshold
+        return self.active

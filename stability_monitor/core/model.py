@@ -1,0 +1,171 @@
+"""The robot: a Pinocchio model with a free-flyer base, and the maps from messages into it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError, ModelError
+
+#: Joint types whose configuration is one angle stored as (cos, sin) in Pinocchio.
+_UNBOUNDED = ('JointModelRUBX', 'JointModelRUBY', 'JointModelRUBZ', 'JointModelRUBP')
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """Where each model joint sits in a ``JointState`` name list (computed once per list).
+
+    Attributes:
+        message_index: For each 1-DoF model joint, its index in the message, shape (nj,).
+        idx_q: Index of that joint in Pinocchio ``q`` (first of two for unbounded joints).
+        idx_v: Index of that joint in Pinocchio ``v``.
+        unbounded: Whether the joint is continuous (``q`` holds cos, sin).
+    """
+
+    message_index: np.ndarray
+    idx_q: np.ndarray
+    idx_v: np.ndarray
+    unbounded: np.ndarray
+
+
+class RobotModel:
+    """A floating-base rigid-body model built from a URDF.
+
+    Args:
+        urdf: URDF as a file path or as an XML string.
+
+    Raises:
+        ModelError: the URDF cannot be parsed, or has no joint.
+    """
+
+    def __init__(self, urdf: str | Path) -> None:
+        text = str(urdf)
+        try:
+            if isinstance(urdf, Path) or not text.lstrip().startswith('<'):
+                path = Path(text)
+                if not path.is_file():
+                    raise ModelError(f'robot description file not found: {path}')
+                self.model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+            else:
+                self.model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+        except ModelError:
+            raise
+        except (RuntimeError, ValueError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise ModelError(f'cannot load URDF: {first}') from err
+        self.data = self.model.createData()
+        self.mass = float(sum(inertia.mass for inertia in self.model.inertias))
+        if self.mass <= 0.0:
+            raise ModelError('URDF has no mass: every link inertial is zero')
+        self.joint_names: tuple[str, ...] = tuple(
+            name for name, joint in zip(self.model.names[2:], self.model.joints[2:], strict=True)
+            if joint.nv == 1)
+        skipped = [n for n, j in zip(self.model.names[2:], self.model.joints[2:], strict=True)
+                   if j.nv != 1]
+        if skipped:
+            raise ModelError(f'URDF joints with more than one DoF are not supported: {skipped}')
+        joints = [self.model.joints[self.model.getJointId(n)] for n in self.joint_names]
+        self._idx_q = np.array([j.idx_q for j in joints], dtype=np.intp)
+        self._idx_v = np.array([j.idx_v for j in joints], dtype=np.intp)
+        self._unbounded = np.array([j.shortname() in _UNBOUNDED for j in joints], dtype=bool)
+        self._maps: dict[tuple[str, ...], JointMap] = {}
+
+    @property
+    def nq(self) -> int:
+        """Size of the configuration vector."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Size of the velocity vector."""
+        return int(self.model.nv)
+
+    def frame_id(self, name: str, *, what: str = 'frame') -> int:
+        """Pinocchio id of a URDF frame (link or joint frame).
+
+        Raises:
+            ModelError: the frame is not in the URDF (the message names ``what``).
+        """
+        if not self.model.existFrame(name):
+            links = sorted({f.name for f in self.model.frames if f.type == pin.FrameType.BODY})
+            shown = ', '.join(links[:12]) + (', ...' if len(links) > 12 else '')
+            raise ModelError(f'{what} {name!r} is not a frame of the URDF (links: {shown})')
+        return int(self.model.getFrameId(name))
+
+    def joint_map(self, names: tuple[str, ...]) -> JointMap:
+        """Map a ``JointState`` name list onto the model (cached per distinct list).
+
+        Raises:
+            InputError: a model joint is missing from ``names``.
+        """
+        cached = self._maps.get(names)
+        if cached is not None:
+            return cached
+        position = {name: i for i, name in enumerate(names)}
+        missing = [n for n in self.joint_names if n not in position]
+        if missing:
+            shown = ', '.join(missing[:6]) + (', ...' if len(missing) > 6 else '')
+            raise InputError(f'joint_states lacks {len(missing)} model joint(s): {shown}')
+        mapping = JointMap(
+            message_index=np.array([position[n] for n in self.joint_names], dtype=np.intp),
+            idx_q=self._idx_q, idx_v=self._idx_v, unbounded=self._unbounded)
+        if len(self._maps) > 64:
+            self._maps.clear()
+        self._maps[names] = mapping
+        return mapping
+
+    def joint_configuration(self, mapping: JointMap, positions: np.ndarray,
+                            q: np.ndarray) -> None:
+        """Write joint angles [rad or m] from a message into ``q`` in place."""
+        angles = positions[mapping.message_index]
+        if mapping.unbounded.any():
+            plain = ~mapping.unbounded
+            q[mapping.idx_q[plain]] = angles[plain]
+            q[mapping.idx_q[mapping.unbounded]] = np.cos(angles[mapping.unbounded])
+            q[mapping.idx_q[mapping.unbounded] + 1] = np.sin(angles[mapping.unbounded])
+        else:
+            q[mapping.idx_q] = angles
+
+    def neutral(self) -> np.ndarray:
+        """Neutral configuration (base at the origin, joints at zero)."""
+        return np.asarray(pin.neutral(self.model), dtype=float)
+
+    def joint_positions_of(self, q: np.ndarray) -> np.ndarray:
+        """Joint angles in the order of :attr:`joint_names`, from a configuration."""
+        angles = q[self._idx_q].copy()
+        if self._unbounded.any():
+            u = self._unbounded
+            angles[u] = np.arctan2(q[self._idx_q[u] + 1], q[self._idx_q[u]])
+        return angles
+
+    def joint_velocities_of(self, v: np.ndarray) -> np.ndarray:
+        """Joint rates in the order of :attr:`joint_names`, from a velocity vector."""
+        return v[self._idx_v].copy()
+
+    def root_link(self) -> str:
+        """Name of the URDF root link (the body of the free-flyer joint)."""
+        for frame in self.model.frames:
+            if frame.type == pin.FrameType.BODY and frame.parentJoint == 1:
+                return str(frame.name)
+        raise ModelError('URDF has no root link')  # pragma: no cover - Pinocchio always has one
+
+    def check_rigid_on_root(self, frame: str, *, what: str) -> pin.SE3:
+        """Placement of ``frame`` in the root joint frame; it must not move with any joint.
+
+        Raises:
+            ModelError: the frame is missing or is carried by a joint.
+        """
+        fid = self.frame_id(frame, what=what)
+        if self.model.frames[fid].parentJoint != 1:
+            raise ModelError(f'{what} {frame!r} must be rigidly attached to the root link '
+                             f'{self.root_link()!r} (it moves with a joint)')
+        return self.model.frames[fid].placement.copy()
+
+
+def check_finite(name: str, values: np.ndarray) -> None:
+    """Raise :class:`InputError` naming ``name`` when ``values`` holds NaN or Inf."""
+    if not np.isfinite(values).all():
+        raise InputError(f'{name} holds NaN or Inf')

@@ -1,0 +1,259 @@
+"""Physics of the core against independent computations: statics, RNEA, finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from helpers import (
+    GRAVITY,
+    configuration,
+    external_wrench_from_rnea,
+    frame_fixed_motion,
+    ground_cop,
+    place_frame,
+    standing_joints,
+    wrench_in_frame,
+)
+from stability_monitor.core import (
+    JointStateSample,
+    OdometrySample,
+    RobotModel,
+    Sample,
+    StabilityMonitor,
+    WrenchSample,
+)
+
+FEET = ('left', 'right')
+
+
+def _standing(robot: RobotModel, rng: np.random.Generator | None = None,
+              spread: float = 0.0, yaw: float = 0.0) -> np.ndarray:
+    q = configuration(robot, standing_joints(robot, rng, spread))
+    place_frame(robot, q, 'left_sole_link',
+                pin.SE3(pin.utils.rpyToMatrix(0, 0, yaw), np.array([0.3, -0.2, 0.0])))
+    return q
+
+
+def _odometry(q: np.ndarray, v: np.ndarray, stamp: int) -> OdometrySample:
+    return OdometrySample(stamp, q[:3].copy(), q[3:7].copy(), v[:3].copy(), v[3:6].copy())
+
+
+def _wrench(robot: RobotModel, q: np.ndarray, side: str, force: np.ndarray,
+            moment: np.ndarray, point: np.ndarray, stamp: int) -> WrenchSample:
+    frame = f'{side}_ft_sensor_link'
+    f, tau = wrench_in_frame(robot, q, frame, force, moment, point)
+    return WrenchSample(stamp, frame, f, tau)
+
+
+def _joint_sample(robot: RobotModel, q: np.ndarray, v: np.ndarray, stamp: int
+                  ) -> JointStateSample:
+    return JointStateSample(stamp, robot.joint_names, robot.joint_positions_of(q),
+                            robot.joint_velocities_of(v))
+
+
+def test_standing_still_all_points_coincide(robot: RobotModel, monitor: StabilityMonitor
+                                            ) -> None:
+    q = _standing(robot, yaw=0.4)
+    v = np.zeros(robot.nv)
+    data = robot.model.createData()
+    com = pin.centerOfMass(robot.model, data, q)
+    pin.framesForwardKinematics(robot.model, data, q)
+    soles = {s: data.oMf[robot.model.getFrameId(f'{s}_sole_link')].translation for s in FEET}
+    weight = np.array([0.0, 0.0, robot.mass * GRAVITY])
+    # Split the weight 30/70 with the two CoPs placed so that the net CoP is under the CoM.
+    share = {'left': 0.3, 'right': 0.7}
+    offset = soles['left'] - soles['right']
+    offset[2] = 0.0
+    points = {'left': com - 0.7 * 0.4 * offset, 'right': com + 0.3 * 0.4 * offset}
+    for side in FEET:
+        points[side] = points[side].copy()
+        points[side][2] = 0.0
+    assert np.allclose(sum(share[s] * points[s] for s in FEET)[:2], com[:2])
+    result = None
+    for k in range(3):
+        stamp = 1_000_000_000 + k * 1_000_000
+        wrenches = {f'{s}_foot': _wrench(robot, q, s, share[s] * weight, np.zeros(3),
+                                         points[s], stamp) for s in FEET}
+        result = monitor.update(Sample(_joint_sample(robot, q, v, stamp),
+                                       _odometry(q, v, stamp), wrenches))
+    assert result is not None
+    assert result.contacts == ('left_foot', 'right_foot')
+    for name in ('cop', 'zmp', 'zram', 'zram_model'):
+        assert np.allclose(getattr(result, name), com[:2], atol=1e-6), name
+    assert np.allclose(result.gcom, com[:2], atol=1e-12)
+    assert np.isnan(result.fri).all()  # double support: undefined
+    for side in FEET:
+        assert np.allclose(result.cop_per_contact[f'{side}_foot'], points[side][:2], atol=1e-9)
+    assert np.allclose(result.hgdot, 0.0, atol=1e-9)
+    assert np.allclose(result.hgdot_measured, 0.0, atol=1e-9)
+    assert result.margins['gcom'] > 0.0
+
+
+def test_standing_single_support_fri_equals_cop(robot: RobotModel,
+                                                monitor: StabilityMonitor) -> None:
+    """Standing on the left foot with the CoM above it: CoP = ZMP = GCoM = ZRAM = FRI."""
+    angles = standing_joints(robot)
+    angles['left_hip_roll'] = angles['left_ankle_roll'] = 0.0
+    q = configuration(robot, angles)
+    place_frame(robot, q, 'left_sole_link', pin.SE3.Identity())
+    v = np.zeros(robot.nv)
+    com = pin.centerOfMass(robot.model, robot.model.createData(), q)
+    ground_point = np.array([com[0], com[1], 0.0])
+    weight = np.array([0.0, 0.0, robot.mass * GRAVITY])
+    stamp = 5_000_000_000
+    result = None
+    for k in range(3):
+        wrenches = {'left_foot': _wrench(robot, q, 'left', weight, np.zeros(3), ground_point,
+                                         stamp + k),
+                    'right_foot': _wrench(robot, q, 'right', np.zeros(3), np.zeros(3),
+                                          ground_point, stamp + k)}
+        result = monitor.update(Sample(_joint_sample(robot, q, v, stamp + k),
+                                       _odometry(q, v, stamp + k), wrenches))
+    assert result is not None
+    assert result.contacts == ('left_foot',)
+    for name in ('cop', 'zmp', 'zram', 'fri', 'gcom'):
+        assert np.allclose(getattr(result, name), com[:2], atol=1e-6), name
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_inverse_dynamics_single_support(robot: RobotModel, monitor: StabilityMonitor,
+                                         seed: int) -> None:
+    """Random motion with the left sole fixed: RNEA's ground wrench gives CoP = ZMP = FRI,
+    and Hdot_G from the wrenches (Eq. 5) equals the model's."""
+    rng = np.random.default_rng(seed)
+    q = _standing(robot, rng, spread=0.3, yaw=rng.uniform(-3, 3))
+    nj = robot.nv - 6
+    qd = rng.normal(scale=1.0, size=nj)
+    qdd = rng.normal(scale=5.0, size=nj)
+    v, a = frame_fixed_motion(robot, q, qd, qdd, 'left_sole_link')
+    force, moment, point = external_wrench_from_rnea(robot, q, v, a)
+    wrenches = [_wrench(robot, q, 'left', force, moment, point, 0),
+                WrenchSample(0, 'right_ft_sensor_link', np.zeros(3), np.zeros(3))]
+    result = monitor.evaluate(0, q, v, a, wrenches, [True, False])
+    expected_cop = ground_cop(force, moment, point)
+    assert np.allclose(result.cop, expected_cop, atol=1e-9)
+    assert np.allclose(result.zmp, expected_cop, atol=1e-9)
+    assert np.allclose(result.fri, expected_cop, atol=1e-9)
+    assert np.allclose(result.hgdot_measured, result.hgdot, atol=1e-8)
+    assert np.allclose(result.zram, result.zram_model, atol=1e-9)
+    # The FRI differs from the GCoM in general: the test is not vacuous.
+    assert np.linalg.norm(result.fri - result.gcom) > 1e-3
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_inverse_dynamics_double_support(robot: RobotModel, monitor: StabilityMonitor,
+                                         seed: int) -> None:
+    """The ground wrench split arbitrarily between both feet: CoP = ZMP, Hdot_G agree."""
+    rng = np.random.default_rng(100 + seed)
+    q = _standing(robot, rng, spread=0.1)
+    v = rng.normal(scale=0.5, size=robot.nv)
+    a = rng.normal(scale=3.0, size=robot.nv)
+    force, moment, point = external_wrench_from_rnea(robot, q, v, a)
+    share = rng.uniform(0.2, 0.8)
+    extra = rng.normal(size=3)  # internal wrench: adds on one foot, removed on the other
+    wrenches = [_wrench(robot, q, 'left', share * force + extra, share * moment, point, 0),
+                _wrench(robot, q, 'right', (1 - share) * force - extra, (1 - share) * moment,
+                        point, 0)]
+    result = monitor.evaluate(0, q, v, a, wrenches, [True, True])
+    expected_cop = ground_cop(force, moment, point)
+    assert np.allclose(result.cop, expected_cop, atol=1e-9)
+    assert np.allclose(result.zmp, expected_cop, atol=1e-9)
+    assert np.allclose(result.hgdot_measured, result.hgdot, atol=1e-8)
+    assert np.isnan(result.fri).all()
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_fri_satisfies_eq6_with_rnea_ankle_wrench(robot: RobotModel,
+                                                   monitor: StabilityMonitor, seed: int) -> None:
+    """With the base moving freely (foot not at rest), the FRI point is where the wrench the
+    leg exerts on the foot, plus the foot's weight, has no tangential moment (Eq. 6); the
+    ankle wrench comes from RNEA of the foot-fixed motion with the ground wrench applied."""
+    rng = np.random.default_rng(200 + seed)
+    model = robot.model
+    q = _standing(robot, rng, spread=0.3)
+    nj = robot.nv - 6
+    v = rng.normal(scale=0.5, size=robot.nv)
+    a = rng.normal(scale=3.0, size=robot.nv)
+    fri = monitor.evaluate(0, q, v, a, [None, None], [True, False]).fri
+    assert np.isfinite(fri).all()
+
+    # Independent: the foot-fixed motion, the ground wrench it needs, the ankle wrench.
+    v_r, a_r = frame_fixed_motion(robot, q, v[6:], a[6:], 'left_sole_link')
+    force, moment, point = external_wrench_from_rnea(robot, q, v_r, a_r)
+    data = model.createData()
+    ankle = model.getJointId('left_ankle_roll')
+    pin.forwardKinematics(model, data, q)
+    ground = pin.Force(force, moment + np.cross(point, force))  # world frame, about origin
+    fext = [pin.Force.Zero() for _ in range(model.njoints)]
+    fext[ankle] = data.oMi[ankle].actInv(ground)
+    tau = pin.rnea(model, data, q, v_r, a_r, fext)
+    assert np.allclose(tau[:6], 0.0, atol=1e-8)  # the ground wrench carries everything
+    parent_on_foot = data.oMi[ankle].act(data.f[ankle])  # world frame, about origin
+    o1 = data.oMi[ankle].translation
+    r1 = -parent_on_foot.linear
+    tau1 = -(parent_on_foot.angular - np.cross(o1, parent_on_foot.linear))  # about O1
+    foot = model.inertias[ankle]
+    g1 = data.oMi[ankle].act(foot.lever)
+    f3 = np.array([fri[0], fri[1], 0.0])
+    weight = np.array([0.0, 0.0, -foot.mass * GRAVITY])
+    residual = tau1 + np.cross(o1 - f3, r1) - np.cross(g1 - f3, weight)
+    assert np.allclose(residual[:2], 0.0, atol=1e-8)
+    assert nj == 23
+
+
+def test_hgdot_matches_finite_differences(robot: RobotModel) -> None:
+    """Pinocchio's dhg (as the monitor reads it) against central differences of H_G."""
+    model = robot.model
+    data = model.createData()
+    rng = np.random.default_rng(7)
+    q0 = _standing(robot, rng, spread=0.3)
+    v0 = rng.normal(size=model.nv)
+    a = rng.normal(size=model.nv)
+    h = 1e-5
+
+    def state(t: float) -> tuple[np.ndarray, np.ndarray]:
+        return pin.integrate(model, q0, v0 * t + 0.5 * a * t * t), v0 + a * t
+
+    # Along q(t) = q0 (+) (v0 t + a t²/2) the velocity is v0 + a t only to first order in the
+    # Lie group; use the exact derivative of the chosen curve instead.
+    def momentum(t: float) -> np.ndarray:
+        qt, _ = state(t)
+        dq = pin.dIntegrate(model, q0, v0 * t + 0.5 * a * t * t, pin.ArgumentPosition.ARG1)
+        vt = dq @ (v0 + a * t)
+        pin.computeCentroidalMomentum(model, data, qt, vt)
+        return data.hg.angular.copy(), qt, vt
+
+    hp, _, _ = momentum(h)
+    hm, _, _ = momentum(-h)
+    _, qc, vc = momentum(0.0)
+    dq_p = momentum(h)[2]
+    dq_m = momentum(-h)[2]
+    ac = (dq_p - dq_m) / (2 * h)
+    pin.computeCentroidalMomentumTimeVariation(model, data, qc, vc, ac)
+    assert np.allclose((hp - hm) / (2 * h), data.dhg.angular, rtol=1e-5, atol=1e-5)
+    # And the linear part is m * a_com (no gravity in dhg).
+    com_p = pin.centerOfMass(model, model.createData(), state(h)[0])
+    com_m = pin.centerOfMass(model, model.createData(), state(-h)[0])
+    com_c = pin.centerOfMass(model, model.createData(), qc)
+    a_com = (com_p - 2 * com_c + com_m) / h**2
+    assert np.allclose(data.dhg.linear, robot.mass * a_com, rtol=1e-3, atol=1e-3)
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_zram_relation_ap_cross_r(robot: RobotModel, monitor: StabilityMonitor,
+                                  seed: int) -> None:
+    """AP × R = Hdot_G (tangentially; the normal part is the free ground moment)."""
+    rng = np.random.default_rng(300 + seed)
+    q = _standing(robot, rng, spread=0.2)
+    v = rng.normal(scale=0.5, size=robot.nv)
+    a = rng.normal(scale=3.0, size=robot.nv)
+    force, moment, point = external_wrench_from_rnea(robot, q, v, a)
+    wrenches = [_wrench(robot, q, 'left', 0.5 * force, 0.5 * moment, point, 0),
+                _wrench(robot, q, 'right', 0.5 * force, 0.5 * moment, point, 0)]
+    result = monitor.evaluate(0, q, v, a, wrenches, [True, True])
+    ap = np.array([*(result.cop - result.zram), 0.0])
+    lhs = np.cross(ap, result.ground_reaction_measured)
+    assert np.allclose(lhs[:2], result.hgdot_measured[:2], atol=1e-8)
+    assert np.linalg.norm(result.hgdot_measured[:2]) > 1e-2
