@@ -246,10 +246,11 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
     valid = list(_TOP_KEYS) + [f'{n}.{k}' for n in names for k in _CONTACT_KEYS]
     for key in flat:
         if key not in valid:
-            hint = _suggest(key, valid)
             prefix = key.split('.', 1)[0]
-            if not hint and '.' in key and prefix not in names and prefix != 'base':
+            if '.' in key and prefix not in names and prefix != 'base':
                 hint = f' ({prefix!r} is not listed in contacts: {names})'
+            else:
+                hint = _suggest(key, valid)
             raise ConfigError(f'unknown parameter {key!r}{hint}')
     values = {k: _typed(k, v, _TOP_KEYS[k]) for k, v in flat.items() if k in _TOP_KEYS}
 
