@@ -1,6 +1,12 @@
 """The ROS-free core: numpy and Pinocchio only (no rclpy, no message packages, no rosbags)."""
 
-from .errors import ConfigError, InputError, ModelError, StabilityMonitorError
+from .errors import (
+    ConfigError,
+    InputError,
+    InputMismatchError,
+    ModelError,
+    StabilityMonitorError,
+)
 from .model import RobotModel
 from .monitor import MARGIN_POINTS, StabilityMonitor, StabilityResult
 from .params import ContactParams, Params, load_params, params_from_flat
@@ -12,6 +18,7 @@ __all__ = [
     'ContactParams',
     'InputAligner',
     'InputError',
+    'InputMismatchError',
     'JointStateSample',
     'ModelError',
     'OdometrySample',

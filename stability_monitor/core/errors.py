@@ -15,3 +15,11 @@ class ModelError(StabilityMonitorError):
 
 class InputError(StabilityMonitorError):
     """A sample cannot be used: missing joints, NaN, malformed message."""
+
+
+class InputMismatchError(InputError):
+    """The inputs do not fit the model: joints missing from the message, unknown frames.
+
+    Unlike a single bad sample, this repeats for every sample until the configuration or the
+    robot software changes; ``analyze`` stops on it.
+    """

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import InputError, ModelError
+from .errors import InputError, InputMismatchError, ModelError
 
 #: Joint types whose configuration is one angle stored as (cos, sin) in Pinocchio.
 _UNBOUNDED = ('JointModelRUBX', 'JointModelRUBY', 'JointModelRUBZ', 'JointModelRUBP')
@@ -108,7 +108,7 @@ class RobotModel:
         missing = [n for n in self.joint_names if n not in position]
         if missing:
             shown = ', '.join(missing[:6]) + (', ...' if len(missing) > 6 else '')
-            raise InputError(f'joint_states lacks {len(missing)} model joint(s): {shown}')
+            raise InputMismatchError(f'joint_states lacks {len(missing)} model joint(s): {shown}')
         mapping = JointMap(
             message_index=np.array([position[n] for n in self.joint_names], dtype=np.intp),
             idx_q=self._idx_q, idx_v=self._idx_v, unbounded=self._unbounded)

@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import physics
-from .errors import ConfigError, InputError, ModelError
+from .errors import ConfigError, InputError, InputMismatchError, ModelError
 from .filters import ContactDetector, Differentiator
 from .geometry import convex_hull, signed_margins
 from .model import RobotModel, check_finite
@@ -190,10 +190,11 @@ class StabilityMonitor:
         fid = contact.wrench_frames.get(frame)
         if fid is None:
             if not frame:
-                raise InputError(f'wrench of {contact.params.name!r} has an empty frame_id')
+                raise InputMismatchError(
+                    f'wrench of {contact.params.name!r} has an empty frame_id')
             if not self.model.existFrame(frame):
-                raise InputError(f'wrench of {contact.params.name!r} is in frame {frame!r}, '
-                                 'which is not in the URDF')
+                raise InputMismatchError(f'wrench of {contact.params.name!r} is in frame '
+                                         f'{frame!r}, which is not in the URDF')
             fid = int(self.model.getFrameId(frame))
             contact.wrench_frames[frame] = fid
         return fid

@@ -1,0 +1,84 @@
+"""``stability-monitor``: the command-line front end (subcommands below)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .core.errors import StabilityMonitorError
+from .core.params import load_params
+
+PROG = 'stability-monitor'
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from .analyze import analyze
+
+    params = load_params(args.params)
+    show = sys.stderr.isatty() and not args.quiet
+    with Progress(TextColumn('analyzing'), BarColumn(), TextColumn('{task.completed}/'
+                  '{task.total} samples'), TimeRemainingColumn(), disable=not show,
+                  transient=True) as bar:
+        task = bar.add_task('analyze', total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        summary = analyze(args.bag, params, out_dir=args.out, urdf=args.urdf,
+                          write_bag=not args.no_bag, write_plot=not args.no_plot,
+                          progress=progress)
+    if not args.quiet:
+        rate = summary.samples / summary.seconds if summary.seconds > 0 else 0.0
+        print(f'{summary.samples} samples in {summary.seconds:.2f} s ({rate:,.0f}/s); '
+              f'{summary.failed} could not be processed')
+        for reason, count in summary.problems.most_common(6):
+            print(f'  {count:7d} x {reason}')
+        for path in (summary.csv, summary.bag, summary.plot):
+            if path is not None:
+                print(f'wrote {path}')
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Postural stability monitor for bipeds and humanoids.')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    analyze = sub.add_parser(
+        'analyze', help='compute every criterion for a recorded bag',
+        description='Read a rosbag2 (MCAP or SQLite3) with joint_states, odometry and foot '
+                    'wrenches; write stability.csv, stability.mcap and stability.png.')
+    analyze.add_argument('bag', type=Path, help='rosbag2 directory')
+    analyze.add_argument('--params', type=Path, required=True,
+                         help='ROS 2 parameter file (the one the node uses)')
+    analyze.add_argument('--urdf', help='URDF file (overrides robot_description_file)')
+    analyze.add_argument('--out', type=Path, default=Path('stability_out'),
+                         help='output folder (default: %(default)s)')
+    analyze.add_argument('--no-bag', action='store_true', help='do not write stability.mcap')
+    analyze.add_argument('--no-plot', action='store_true', help='do not write stability.png')
+    analyze.add_argument('-q', '--quiet', action='store_true', help='print errors only')
+    analyze.set_defaults(run=_analyze)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``stability-monitor`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except StabilityMonitorError as err:
+        print(f'{PROG} {args.command}: error: {err}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'{PROG} {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

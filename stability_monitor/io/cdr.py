@@ -1,0 +1,174 @@
+"""Fast decoders and encoders for the few CDR messages on the hot path.
+
+A generic deserialiser builds a Python object per field; the monitor needs a handful of
+arrays per message, so these read them straight from the buffer with ``struct`` and
+``np.frombuffer`` (about ten times faster than ``rosbags``' ``deserialize_cdr``, which the
+tests use as the reference). Only little-endian plain CDR (the ROS 2 default) takes the fast
+path; anything else raises :class:`CdrError` and the caller falls back to the generic one.
+
+Layout reminders (XCDR1): a 4-byte encapsulation header, then fields aligned to their size
+relative to the end of that header; strings are ``uint32`` length (with the NUL) + bytes;
+sequences are ``uint32`` count + elements.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from ..core.samples import JointStateSample, OdometrySample, WrenchSample
+
+_HEADER_LE = (b'\x00\x01\x00\x00', b'\x00\x01\x00\x01', b'\x00\x01\x00\x02', b'\x00\x01\x00\x03')
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_F64x6 = struct.Struct('<6d')
+_EMPTY = np.zeros(0)
+
+
+class CdrError(ValueError):
+    """The buffer is not a well-formed little-endian CDR message of the expected type."""
+
+
+def _check(buf: bytes | memoryview) -> None:
+    if len(buf) < 12 or bytes(buf[:4]) not in _HEADER_LE:
+        raise CdrError('not a little-endian CDR message')
+
+
+def _align(pos: int, size: int) -> int:
+    return pos + (-(pos - 4) % size)
+
+
+def _string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
+    pos = _align(pos, 4)
+    (length,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    end = pos + length
+    if length == 0 or end > len(buf):
+        raise CdrError('truncated or malformed string')
+    return bytes(buf[pos:end - 1]).decode('utf-8', 'replace'), end
+
+
+def _header(buf: bytes | memoryview) -> tuple[int, str, int]:
+    sec, nanosec = _STAMP.unpack_from(buf, 4)
+    frame, pos = _string(buf, 12)
+    return sec * 1_000_000_000 + nanosec, frame, pos
+
+
+def _doubles(buf: bytes | memoryview, pos: int) -> tuple[np.ndarray, int]:
+    pos = _align(pos, 4)
+    (count,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    if count == 0:
+        return _EMPTY, pos
+    pos = _align(pos, 8)
+    end = pos + 8 * count
+    if end > len(buf):
+        raise CdrError('truncated float64 sequence')
+    return np.frombuffer(buf, dtype='<f8', count=count, offset=pos), end
+
+
+class JointStateDecoder:
+    """Decode ``sensor_msgs/msg/JointState``; the name list is cached while it repeats."""
+
+    def __init__(self) -> None:
+        self._names_bytes = b''
+        self._names: tuple[str, ...] = ()
+
+    def __call__(self, buf: bytes | memoryview) -> JointStateSample:
+        """Decode one message.
+
+        Raises:
+            CdrError: malformed, truncated, or not little-endian.
+        """
+        _check(buf)
+        try:
+            stamp, _, pos = _header(buf)
+            start = _align(pos, 4)
+            cached = self._names_bytes
+            if cached and bytes(buf[start:start + len(cached)]) == cached:
+                names = self._names
+                pos = start + len(cached)
+            else:
+                (count,) = _U32.unpack_from(buf, start)
+                pos = start + 4
+                decoded = []
+                for _ in range(count):
+                    name, pos = _string(buf, pos)
+                    decoded.append(name)
+                names = tuple(decoded)
+                self._names_bytes = bytes(buf[start:pos])
+                self._names = names
+            position, pos = _doubles(buf, pos)
+            velocity, pos = _doubles(buf, pos)
+        except struct.error as err:
+            raise CdrError(f'truncated JointState: {err}') from err
+        return JointStateSample(stamp, names, position, velocity if len(velocity) else None)
+
+
+def decode_wrench_stamped(buf: bytes | memoryview) -> WrenchSample:
+    """Decode ``geometry_msgs/msg/WrenchStamped``.
+
+    Raises:
+        CdrError: malformed, truncated, or not little-endian.
+    """
+    _check(buf)
+    try:
+        stamp, frame, pos = _header(buf)
+        values = _F64x6.unpack_from(buf, _align(pos, 8))
+    except struct.error as err:
+        raise CdrError(f'truncated WrenchStamped: {err}') from err
+    return WrenchSample(stamp, frame, np.array(values[:3]), np.array(values[3:]))
+
+
+def decode_odometry(buf: bytes | memoryview) -> tuple[OdometrySample, str, str]:
+    """Decode ``nav_msgs/msg/Odometry``.
+
+    Returns:
+        ``(sample, frame_id, child_frame_id)``.
+
+    Raises:
+        CdrError: malformed, truncated, or not little-endian.
+    """
+    _check(buf)
+    try:
+        stamp, frame, pos = _header(buf)
+        child, pos = _string(buf, pos)
+        pos = _align(pos, 8)
+        pose = np.frombuffer(buf, dtype='<f8', count=7, offset=pos)
+        pos += 8 * (7 + 36)
+        twist = np.frombuffer(buf, dtype='<f8', count=6, offset=pos)
+    except (struct.error, ValueError) as err:
+        raise CdrError(f'truncated Odometry: {err}') from err
+    sample = OdometrySample(stamp, pose[:3].copy(), pose[3:7].copy(), twist[:3].copy(),
+                            twist[3:6].copy())
+    return sample, frame, child
+
+
+class StampedEncoder:
+    """Encode messages of one ``frame_id`` whose body follows a std_msgs/Header.
+
+    ``PointStamped`` and ``Vector3Stamped`` share one layout (header, three float64);
+    ``PolygonStamped`` is a header and a sequence of float32 triples.
+    """
+
+    def __init__(self, frame_id: str) -> None:
+        name = frame_id.encode() + b'\x00'
+        self._frame = _U32.pack(len(name)) + name
+        after_header = 4 + 8 + len(self._frame)
+        self._pad8 = b'\x00' * (-(after_header - 4) % 8)
+        self._pad4 = b'\x00' * (-(after_header - 4) % 4)
+
+    def _header(self, stamp_ns: int) -> bytes:
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        return b'\x00\x01\x00\x00' + _STAMP.pack(sec, nanosec) + self._frame
+
+    def triple(self, stamp_ns: int, values: np.ndarray) -> bytes:
+        """A ``PointStamped`` or ``Vector3Stamped`` [m or the vector's unit]."""
+        return (self._header(stamp_ns) + self._pad8
+                + struct.pack('<3d', float(values[0]), float(values[1]), float(values[2])))
+
+    def polygon(self, stamp_ns: int, points: np.ndarray) -> bytes:
+        """A ``PolygonStamped`` from an (N, 3) array [m]."""
+        body = np.ascontiguousarray(points, dtype='<f4').tobytes()
+        return self._header(stamp_ns) + self._pad4 + _U32.pack(len(points)) + body

@@ -1,0 +1,94 @@
+"""The analysis figure: where the points went, how much margin was left, and Hdot_G."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib as mpl
+
+mpl.use('Agg')
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Polygon
+
+from .io.table import ResultTable
+
+#: Point -> (CSV prefix, label, colour).
+POINTS = {
+    'cop': ('cop', 'CoP (measured)', '#1f77b4'),
+    'zmp': ('zmp', 'ZMP (model)', '#ff7f0e'),
+    'fri': ('fri', 'FRI point', '#d62728'),
+    'zram': ('zram', 'ZRAM / CMP', '#2ca02c'),
+    'cp': ('cp', 'capture point', '#9467bd'),
+    'gcom': ('gcom', 'GCoM', '#7f7f7f'),
+}
+
+
+def _unstable_spans(t: np.ndarray, unstable: np.ndarray) -> list[tuple[float, float]]:
+    spans = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], unstable.astype(int), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        spans.append((float(t[start]), float(t[min(stop, len(t) - 1)])))
+    return spans
+
+
+def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
+    """Draw the three-panel figure into ``path`` (PNG).
+
+    Top left: the support polygons seen from above with each point's trajectory. Right:
+    signed margins over time (positive inside), spans where the ZRAM or FRI point is outside
+    the polygon shaded. Bottom left: Hdot_G from the model and from the wrenches.
+    """
+    stamps = table.stamps_ns
+    t = (stamps - stamps[0]) * 1e-9
+    fig = plt.figure(figsize=(15, 8.5), layout='constrained')
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.0, 1.35])
+    top = fig.add_subplot(grid[:, 0])
+    margins = fig.add_subplot(grid[0, 1])
+    rate = fig.add_subplot(grid[1, 1], sharex=margins)
+
+    for _, polygon in table.polygons:
+        top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',
+                              edgecolor='#9a9a9a', linewidth=0.6, alpha=0.35))
+    for prefix, label, colour in POINTS.values():
+        x, y = table.column(f'{prefix}_x'), table.column(f'{prefix}_y')
+        if np.isfinite(x).any():
+            top.plot(x, y, color=colour, linewidth=1.0, label=label)
+            finite = np.flatnonzero(np.isfinite(x))
+            top.plot(x[finite[-1]], y[finite[-1]], 'o', color=colour, markersize=5)
+    top.set_aspect('equal', adjustable='datalim')
+    top.set_xlabel('x [m] (world)')
+    top.set_ylabel('y [m] (world)')
+    top.set_title('Top view: support polygons (grey) and point trajectories (dot: last)')
+    top.legend(loc='best', fontsize=8)
+    top.grid(alpha=0.3)
+
+    unstable = np.zeros(len(t), dtype=bool)
+    for prefix, label, colour in POINTS.values():
+        margin = table.column(f'{prefix}_margin')
+        if np.isfinite(margin).any():
+            margins.plot(t, margin * 1000.0, color=colour, linewidth=1.0, label=label)
+        if prefix in ('zram', 'fri'):
+            unstable |= np.nan_to_num(margin, nan=1.0) < 0.0
+    for start, stop in _unstable_spans(t, unstable):
+        margins.axvspan(start, stop, color='#d62728', alpha=0.12, linewidth=0)
+    margins.axhline(0.0, color='k', linewidth=0.8)
+    margins.set_ylabel('signed margin [mm] (+ inside)')
+    margins.set_title('Stability margins; shaded: ZRAM or FRI point outside the polygon')
+    margins.legend(loc='lower left', fontsize=8, ncol=3)
+    margins.grid(alpha=0.3)
+
+    for axis, style in (('x', '-'), ('y', '--')):
+        rate.plot(t, table.column(f'hgdot_{axis}'), style, color='#ff7f0e', linewidth=1.0,
+                  label=f'model Hdot_G {axis}')
+        rate.plot(t, table.column(f'hgdot_meas_{axis}'), style, color='#1f77b4',
+                  linewidth=1.0, alpha=0.8, label=f'measured Hdot_G {axis} (Eq. 5)')
+    rate.set_xlabel('time [s]')
+    rate.set_ylabel('Hdot_G [N m]')
+    rate.set_title('Rate of change of centroidal angular momentum')
+    rate.legend(loc='best', fontsize=8, ncol=2)
+    rate.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

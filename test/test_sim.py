@@ -1,0 +1,154 @@
+"""The monitor against a physics simulation: MuJoCo runs the humanoid, a bag is written,
+``analyze`` reads it, and every output is compared with MuJoCo's own ground truth."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip('mujoco')
+
+from helpers import PARAMS
+from stability_monitor.analyze import analyze
+from stability_monitor.core import load_params
+from stability_monitor.sim.humanoid import HumanoidSim
+from stability_monitor.sim.record import Recording, record
+from stability_monitor.sim.scenario import Scenario
+
+pytestmark = pytest.mark.sim
+SENSORS = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'}
+
+
+@dataclass
+class Run:
+    recording: Recording
+    rows: list[dict[str, str]]
+
+    def col(self, name: str) -> np.ndarray:
+        return np.array([float(r[name]) if r[name] else np.nan for r in self.rows])
+
+    def xy(self, prefix: str) -> np.ndarray:
+        return np.column_stack([self.col(f'{prefix}_x'), self.col(f'{prefix}_y')])
+
+    def vec(self, prefix: str) -> np.ndarray:
+        return np.column_stack([self.col(f'{prefix}_{a}') for a in 'xyz'])
+
+    @property
+    def feet_only(self) -> np.ndarray:
+        """Samples where only the instrumented feet touch the ground (not fallen)."""
+        return self.recording.truth['other_contact_force'][:, 0] < 1e-9
+
+
+def _run(tmp_path_factory: pytest.TempPathFactory, scenario: str, storage: str) -> Run:
+    params = load_params(PARAMS)
+    sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames=SENSORS)
+    folder = tmp_path_factory.mktemp(scenario)
+    recording = record(sim, Scenario(scenario, sim.joint_names), folder / 'bag', params,
+                       storage=storage)
+    summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_bag=False,
+                      write_plot=False)
+    assert summary.samples == len(recording.stamps_ns)
+    with summary.csv.open() as stream:
+        rows = list(csv.DictReader(stream))
+    stamps = [round(float(r['t']) * 1e9) for r in rows]
+    assert np.abs(np.array(stamps) - recording.stamps_ns).max() < 1_000  # same instants
+    return Run(recording, rows)
+
+
+@pytest.fixture(scope='module')
+def tip(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    return _run(tmp_path_factory, 'tip', 'mcap')
+
+
+@pytest.fixture(scope='module')
+def push(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    return _run(tmp_path_factory, 'push', 'sqlite3')
+
+
+def _errors(estimate: np.ndarray, truth: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    error = np.linalg.norm(estimate - truth, axis=1)[keep]
+    assert np.isfinite(error).sum() > 0.5 * keep.sum()
+    return error[np.isfinite(error)]
+
+
+def test_scenario_went_through_its_phases(tip: Run) -> None:
+    phases = set(tip.recording.phases)
+    assert {'standing', 'swaying', 'shifting weight', 'single support', 'tipping'} <= phases
+    contacts = {r['contacts'] for r in tip.rows}
+    assert {'left_foot+right_foot', 'left_foot'} <= contacts
+
+
+@pytest.mark.parametrize('name', ['tip', 'push'])
+def test_cop_zram_capture_point_match_mujoco(name: str, request: pytest.FixtureRequest) -> None:
+    run: Run = request.getfixturevalue(name)
+    truth = run.recording.truth
+    keep = run.feet_only
+    cop = _errors(run.xy('cop'), truth['cop'], keep)
+    zram = _errors(run.xy('zram'), truth['zram'], keep)
+    cp = _errors(run.xy('cp'), truth['capture_point'], keep)
+    print(f'{name}: CoP max {cop.max() * 1e3:.3f} mm, ZRAM max {zram.max() * 1e3:.2e} mm, '
+          f'capture point max {cp.max() * 1e3:.2e} mm')
+    assert cop.max() <= 1e-3
+    assert zram.max() <= 2e-3
+    assert cp.max() <= 3e-3
+
+
+def test_model_zmp_tracks_the_cop_during_smooth_motion(tip: Run) -> None:
+    phases = np.array(tip.recording.phases)
+    smooth = np.isin(phases, ['standing', 'swaying', 'shifting weight', 'single support'])
+    error = _errors(tip.xy('zmp'), tip.recording.truth['cop'], smooth & tip.feet_only)
+    rms = float(np.sqrt(np.mean(error**2)))
+    print(f'model ZMP vs MuJoCo CoP: RMS {rms * 1e3:.2f} mm, p99 '
+          f'{np.percentile(error, 99) * 1e3:.2f} mm')
+    assert rms <= 0.01
+
+
+@pytest.mark.parametrize('name', ['tip', 'push'])
+def test_measured_hgdot_matches_the_dynamics(name: str, request: pytest.FixtureRequest) -> None:
+    """Hdot_G from the wrenches (Eq. 5) against Pinocchio at MuJoCo's exact accelerations.
+    During the push the wrenches miss the pushing force: the difference is its moment."""
+    run: Run = request.getfixturevalue(name)
+    truth = run.recording.truth
+    keep = run.feet_only & ~np.isin(run.recording.phases, ['pushed'])
+    measured, expected = run.vec('hgdot_meas')[keep], truth['hgdot'][keep]
+    finite = np.isfinite(measured).all(axis=1)
+    error = np.linalg.norm(measured[finite] - expected[finite], axis=1)
+    relative = np.sqrt(np.mean(error**2) / np.mean(np.sum(expected[finite]**2, axis=1)))
+    print(f'{name}: measured Hdot_G relative RMS error {relative * 100:.4f} %')
+    assert relative <= 0.03
+
+
+def test_push_shows_as_model_minus_measured_moment(push: Run) -> None:
+    """While pushed, Hdot_G(model) - Hdot_G(measured) is the push's moment about G: large
+    against the measurement noise outside the push."""
+    phases = np.array(push.recording.phases)
+    gap = np.linalg.norm(push.vec('hgdot') - push.vec('hgdot_meas'), axis=1)
+    during = np.nanmedian(gap[phases == 'pushed'])
+    before = np.nanmedian(gap[(phases == 'standing') & push.feet_only])
+    assert during > 10 * before
+    assert during > 5.0  # 180 N at ~0.3 m from the CoM
+
+
+def test_fri_leaves_the_sole_when_the_foot_starts_to_rotate(tip: Run) -> None:
+    phases = np.array(tip.recording.phases)
+    tilt = tip.recording.truth['tilt_left_foot'][:, 0]
+    margin = tip.col('fri_margin')
+    t = (tip.recording.stamps_ns - tip.recording.stamps_ns[0]) * 1e-9
+    flat = (phases == 'single support') & (t > t[np.argmax(phases == 'single support')] + 0.7)
+    assert flat.sum() > 300
+    assert tilt[flat].max() < 1.5e-3  # the stance foot is flat there (soft-contact sink only)
+    # While the stance foot is flat, the FRI point stays inside its sole.
+    assert np.all(margin[flat] > 0.0), margin[flat].min()
+    baseline = np.median(tilt[flat])
+    tipping = np.flatnonzero(phases == 'tipping')
+    onset = tipping[np.argmax(tilt[tipping] - baseline > 1e-3)]
+    exits = tipping[margin[tipping] < 0.0]
+    assert len(exits)
+    first_exit = exits[0]
+    print(f'foot rotation onset at {t[onset]:.3f} s, FRI leaves the sole at '
+          f'{t[first_exit]:.3f} s ({(t[first_exit] - t[onset]) * 1e3:+.0f} ms)')
+    assert abs(t[first_exit] - t[onset]) <= 0.05
