@@ -6,12 +6,14 @@ The same :class:`~stability_monitor.core.InputAligner` and
 
 from __future__ import annotations
 
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from .core import (
     InputAligner,
@@ -24,12 +26,13 @@ from .core import (
     StabilityMonitor,
     WrenchSample,
 )
+from .core.criteria import Criteria
 from .core.errors import ConfigError
-from .core.monitor import ERROR
+from .core.monitor import summarize
 from .io.bag import InputBag, McapWriter
 from .io.cdr import StampedEncoder
 from .io.table import ResultTable
-from .outputs import OUTPUT_TOPICS, POLYGON
+from .outputs import POLYGON, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points
 
 NODE_NAMESPACE = '/stability_monitor'
 
@@ -75,9 +78,30 @@ def load_robot(params: Params, urdf: str | None, bag: InputBag) -> RobotModel:
     return RobotModel(text)
 
 
+def write_outputs(writer: McapWriter, criteria: Criteria, log_times: list[int],
+                  params: Params) -> None:
+    """Write every defined output of a batch, topic by topic, into the output bag."""
+    encoder = StampedEncoder(params.world_frame)
+    h = params.ground_height
+    stamps = criteria.stamp_ns.tolist()
+    for topic in TRIPLE_TOPICS:
+        values = topic.values(criteria, h)
+        defined = np.isfinite(values).all(axis=1).tolist()
+        name = f'{NODE_NAMESPACE}/{topic.name}'
+        for row, ok, stamp, log_time in zip(values, defined, stamps, log_times, strict=True):
+            if ok:
+                writer.write(name, topic.msgtype, log_time, encoder.triple(stamp, row))
+    name = f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'
+    for i, (stamp, log_time) in enumerate(zip(stamps, log_times, strict=True)):
+        points = polygon_points(criteria, i, h)
+        if points is not None:
+            writer.write(name, POLYGON, log_time, encoder.polygon(stamp, points))
+
+
 def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None = None,
             write_bag: bool = True, write_plot: bool = True,
-            progress: Callable[[int, int], None] | None = None) -> AnalysisSummary:
+            progress: Callable[[int, int], None] | None = None,
+            batch_size: int = 2048) -> AnalysisSummary:
     """Analyse a bag and write ``stability.csv`` (and ``.mcap``, ``.png``) into ``out_dir``.
 
     Args:
@@ -87,7 +111,9 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         urdf: URDF path overriding ``robot_description_file``.
         write_bag: Write ``stability.mcap`` with the output topics.
         write_plot: Write ``stability.png``.
-        progress: Called as ``progress(done, total)`` every few thousand samples.
+        progress: Called as ``progress(done, total)`` after every batch.
+        batch_size: Samples whose criteria are computed together (results do not depend
+            on it).
 
     Raises:
         StabilityMonitorError: unreadable bag, missing topic, bad parameters or URDF, or
@@ -102,15 +128,23 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         monitor = StabilityMonitor(robot, params)
         aligner = InputAligner(params)
         total = bag.count(params.joint_states_topic)
-        table = ResultTable(tuple(c.name for c in params.contacts), capacity=total)
-        bag_out = out_dir / 'stability.mcap' if write_bag else None
-        writer = McapWriter(bag_out) if bag_out is not None else None
-        encoder = StampedEncoder(params.world_frame)
-        h = params.ground_height
-        topics = [(f'{NODE_NAMESPACE}/{t.name}', t) for t in OUTPUT_TOPICS]
-        if writer is not None:
-            writer.__enter__()
-        try:
+        table = ResultTable(monitor.contact_names, capacity=total)
+        writer = McapWriter(out_dir / 'stability.mcap') if write_bag else None
+        batch = monitor.new_batch(batch_size)
+        log_times: list[int] = []
+
+        def flush() -> None:
+            criteria = monitor.finish(batch)
+            table.add(criteria, monitor.contact_names)
+            problems.update(summarize(criteria, monitor.contact_names))
+            if writer is not None:
+                write_outputs(writer, criteria, log_times, params)
+            batch.clear()
+            log_times.clear()
+            if progress is not None:
+                progress(len(table), total)
+
+        with writer if writer is not None else nullcontext():
             for event in bag.events():
                 if event.kind == 'wrench':
                     assert isinstance(event.sample, WrenchSample)
@@ -123,31 +157,18 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
                 joints = event.sample
                 assert isinstance(joints, JointStateSample)
                 try:
-                    result = monitor.update(aligner.sample(joints))
+                    monitor.measure(aligner.sample(joints), batch)
                 except InputMismatchError:
                     raise
                 except InputError as err:
                     problems[str(err)] += 1
                     failed += 1
-                    table.add_failed(joints.stamp_ns, ERROR)
-                    continue
-                table.add(result)
-                for _, message in result.diagnostics:
-                    problems[message] += 1
-                if writer is not None:
-                    stamp = result.stamp_ns
-                    for name, topic in topics:
-                        value = topic.value(result, h)
-                        if value is None:
-                            continue
-                        data = (encoder.polygon(stamp, value) if topic.msgtype == POLYGON
-                                else encoder.triple(stamp, value))
-                        writer.write(name, topic.msgtype, event.log_time_ns, data)
-                if progress is not None and len(table) % 5000 == 0:
-                    progress(len(table), total)
-        finally:
-            if writer is not None:
-                writer.__exit__(*sys.exc_info())
+                    batch.failed(joints.stamp_ns)
+                log_times.append(event.log_time_ns)
+                if batch.size == batch.capacity:
+                    flush()
+            if batch.size:
+                flush()
     csv = out_dir / 'stability.csv'
     table.write_csv(csv)
     plot = None
@@ -156,6 +177,6 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         plot = out_dir / 'stability.png'
         plot_analysis(table, plot, title=f'{bag_path.name}')
     return AnalysisSummary(samples=len(table), failed=failed, problems=problems, table=table,
-                           csv=csv, bag=bag_out, plot=plot,
+                           csv=csv, bag=writer.path if writer is not None else None, plot=plot,
                            seconds=time.perf_counter() - started)
 

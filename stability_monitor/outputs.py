@@ -1,8 +1,8 @@
 """The output topics, and what each carries, for the node and for ``analyze``'s bag.
 
-One table maps a :class:`~stability_monitor.core.StabilityResult` to topic values, so the
-live node and the offline bag publish the same thing. Names are relative to the node's
-private namespace (``~/com`` is ``com`` here).
+One table maps :class:`~stability_monitor.core.criteria.Criteria` (a batch of instants) to
+per-topic arrays, so the live node (batches of one) and the offline bag publish the same
+values. Names are relative to the node's private namespace (``~/com`` is ``com`` here).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .core.monitor import StabilityResult
+from .core.criteria import MARGIN_POINTS, Criteria
 
 POINT = 'geometry_msgs/msg/PointStamped'
 VECTOR = 'geometry_msgs/msg/Vector3Stamped'
@@ -25,54 +25,44 @@ MARGIN_TOPICS = {'cop': 'cop', 'zmp': 'zmp', 'fri': 'fri', 'zram': 'zram', 'gcom
 
 @dataclass(frozen=True)
 class OutputTopic:
-    """One output topic.
+    """One output topic carrying a triple (PointStamped or Vector3Stamped).
 
     Attributes:
         name: Topic name relative to the node namespace.
         msgtype: ROS message type.
-        value: Extracts the topic's value, or None when it is undefined at this instant
-            (then nothing is published). Triples for points and vectors, (N, 3) for polygons.
+        values: ``values(criteria, ground_height)`` -> (n, 3); a row with NaN is undefined
+            at that instant and is not published.
     """
 
     name: str
     msgtype: str
-    value: Callable[[StabilityResult, float], np.ndarray | None]
+    values: Callable[[Criteria, float], np.ndarray]
 
 
-def _defined(values: np.ndarray) -> np.ndarray | None:
-    return values if np.isfinite(values).all() else None
+def _ground(name: str) -> Callable[[Criteria, float], np.ndarray]:
+    def values(criteria: Criteria, ground_height: float) -> np.ndarray:
+        xy = getattr(criteria, name)
+        return np.column_stack([xy, np.full(len(xy), ground_height)])
+    return values
 
 
-def _ground(name: str) -> Callable[[StabilityResult, float], np.ndarray | None]:
-    def value(result: StabilityResult, ground_height: float) -> np.ndarray | None:
-        xy = getattr(result, name)
-        return _defined(np.array([xy[0], xy[1], ground_height]))
-    return value
-
-
-def _vector(name: str) -> Callable[[StabilityResult, float], np.ndarray | None]:
-    def value(result: StabilityResult, ground_height: float) -> np.ndarray | None:
+def _vector(name: str) -> Callable[[Criteria, float], np.ndarray]:
+    def values(criteria: Criteria, ground_height: float) -> np.ndarray:
         del ground_height
-        return _defined(np.asarray(getattr(result, name), dtype=float))
-    return value
+        return np.asarray(getattr(criteria, name), dtype=float)
+    return values
 
 
-def _margin(point: str) -> Callable[[StabilityResult, float], np.ndarray | None]:
-    def value(result: StabilityResult, ground_height: float) -> np.ndarray | None:
+def _margin(point: str) -> Callable[[Criteria, float], np.ndarray]:
+    k = MARGIN_POINTS.index(point)
+
+    def values(criteria: Criteria, ground_height: float) -> np.ndarray:
         del ground_height
-        vector = result.margin_vectors[point]
-        return _defined(np.array([vector[0], vector[1], result.margins[point]]))
-    return value
+        return np.column_stack([criteria.margin_vectors[:, k], criteria.margins[:, k]])
+    return values
 
 
-def _polygon(result: StabilityResult, ground_height: float) -> np.ndarray | None:
-    polygon = result.support_polygon
-    if len(polygon) == 0:
-        return None
-    return np.column_stack([polygon, np.full(len(polygon), ground_height)])
-
-
-OUTPUT_TOPICS: tuple[OutputTopic, ...] = (
+TRIPLE_TOPICS: tuple[OutputTopic, ...] = (
     OutputTopic('com', POINT, _vector('com')),
     OutputTopic('gcom', POINT, _ground('gcom')),
     OutputTopic('cop', POINT, _ground('cop')),
@@ -83,10 +73,18 @@ OUTPUT_TOPICS: tuple[OutputTopic, ...] = (
     OutputTopic('angular_momentum', VECTOR, _vector('hg')),
     OutputTopic('angular_momentum_rate', VECTOR, _vector('hgdot')),
     OutputTopic('angular_momentum_rate/measured', VECTOR, _vector('hgdot_measured')),
-    OutputTopic('support_polygon', POLYGON, _polygon),
     *(OutputTopic(f'{topic}/margin', VECTOR, _margin(point))
       for point, topic in MARGIN_TOPICS.items()),
     OutputTopic('recovery/step', VECTOR, _vector('step')),
     OutputTopic('recovery/com_shift', VECTOR, _vector('com_shift')),
     OutputTopic('recovery/com_acceleration', VECTOR, _vector('com_acceleration_change')),
 )
+POLYGON_TOPIC = 'support_polygon'
+
+
+def polygon_points(criteria: Criteria, i: int, ground_height: float) -> np.ndarray | None:
+    """Support polygon of row ``i`` as (H, 3) points on the ground, or None when empty."""
+    count = int(criteria.polygon_count[i])
+    if count == 0:
+        return None
+    return np.column_stack([criteria.polygon[i, :count], np.full(count, ground_height)])

@@ -8,8 +8,8 @@ import numpy as np
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull of planar points, counter-clockwise, without collinear vertices.
 
-    Andrew's monotone chain; a handful of sole vertices makes this cheaper than a general
-    Qhull call, and the result is exact for the degenerate cases (segments, single points).
+    Andrew's monotone chain on Python floats: for a handful of sole vertices this is several
+    times cheaper than a Qhull call, and exact for degenerate input (segments, points).
 
     Args:
         points: Points [m], shape (N, 2).
@@ -17,24 +17,26 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     Returns:
         Hull vertices [m], shape (H, 2), counter-clockwise, starting at the lowest-x point.
     """
-    pts = sorted({(float(x), float(y)) for x, y in points})
+    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).tolist())))
     if len(pts) <= 2:
         return np.asarray(pts, dtype=float).reshape(-1, 2)
-
-    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
     lower: list[tuple[float, float]] = []
     for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
+        while len(lower) >= 2:
+            (ox, oy), (ax, ay) = lower[-2], lower[-1]
+            if (ax - ox) * (p[1] - oy) - (ay - oy) * (p[0] - ox) > 0.0:
+                break
             lower.pop()
         lower.append(p)
     upper: list[tuple[float, float]] = []
     for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
+        while len(upper) >= 2:
+            (ox, oy), (ax, ay) = upper[-2], upper[-1]
+            if (ax - ox) * (p[1] - oy) - (ay - oy) * (p[0] - ox) > 0.0:
+                break
             upper.pop()
         upper.append(p)
-    return np.asarray(lower[:-1] + upper[:-1], dtype=float)
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
 
 
 def signed_margins(points: np.ndarray, polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,30 +54,28 @@ def signed_margins(points: np.ndarray, polygon: np.ndarray) -> tuple[np.ndarray,
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     n = len(polygon)
     if n == 0:
-        nan = np.full(len(points), np.nan)
-        return nan, np.full((len(points), 2), np.nan)
-    start = polygon
-    edge = np.roll(polygon, -1, axis=0) - polygon if n > 1 else np.zeros((1, 2))
-    rel = points[:, None, :] - start[None, :, :]  # (K, H, 2)
-    length2 = np.einsum('hi,hi->h', edge, edge)
-    safe = np.where(length2 > 0.0, length2, 1.0)
-    t = np.clip(np.einsum('khi,hi->kh', rel, edge) / safe, 0.0, 1.0)
-    nearest = start[None, :, :] + t[..., None] * edge[None, :, :]
-    offset = nearest - points[:, None, :]
-    dist2 = np.einsum('khi,khi->kh', offset, offset)
-    best = np.argmin(np.where(np.isnan(dist2), np.inf, dist2), axis=1)
+        return np.full(len(points), np.nan), np.full((len(points), 2), np.nan)
+    following = np.roll(polygon, -1, axis=0)
+    ex = following[:, 0] - polygon[:, 0]
+    ey = following[:, 1] - polygon[:, 1]
+    length2 = ex * ex + ey * ey
+    inverse = np.divide(1.0, length2, out=np.zeros(n), where=length2 > 0.0)
+    rx = points[:, 0:1] - polygon[:, 0]  # (K, H): from each vertex to each point
+    ry = points[:, 1:2] - polygon[:, 1]
+    t = (rx * ex + ry * ey) * inverse
+    np.clip(t, 0.0, 1.0, out=t)
+    dx = t * ex - rx  # from the point to the nearest point of each edge
+    dy = t * ey - ry
+    dist2 = dx * dx + dy * dy
+    finite = np.isfinite(dist2[:, 0])
+    best = np.argmin(np.where(finite[:, None], dist2, 0.0), axis=1)
     rows = np.arange(len(points))
-    to_boundary = offset[rows, best]
+    to_boundary = np.column_stack([dx[rows, best], dy[rows, best]])
     distance = np.sqrt(dist2[rows, best])
-    if n >= 3:
-        side = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
-        inside = np.all(side >= 0.0, axis=1)
-    else:
-        inside = np.zeros(len(points), dtype=bool)
+    inside = (ex * ry - ey * rx >= 0.0).all(axis=1) if n >= 3 else np.zeros(len(points), bool)
     margin = np.where(inside, distance, -distance)
-    bad = ~np.isfinite(points).all(axis=1)
-    margin[bad] = np.nan
-    to_boundary[bad] = np.nan
+    margin[~finite] = np.nan
+    to_boundary[~finite] = np.nan
     return margin, to_boundary
 
 

@@ -7,24 +7,34 @@ the sample's header stamp.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from . import physics
+from .criteria import (
+    ACCELERATION_UNKNOWN,
+    FAILED,
+    MARGIN_POINTS,
+    NO_SUPPORT,
+    OUTSIDE,
+    TIME_JUMP,
+    WRENCH_INVALID,
+    WRENCH_MISSING,
+    WRENCH_OK,
+    Criteria,
+    MeasuredBatch,
+    compute_criteria,
+)
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
 from .filters import ContactDetector, Differentiator
-from .geometry import convex_hull, signed_margins
 from .model import RobotModel, check_finite
 from .params import ContactParams, Params
 from .samples import OdometrySample, Sample, WrenchSample
 
-#: Points whose margin is computed, in output order (CSV ``<name>_margin``).
-MARGIN_POINTS = ('cop', 'zmp', 'fri', 'zram', 'gcom', 'cp')
+__all__ = ['MARGIN_POINTS', 'StabilityMonitor', 'StabilityResult', 'describe', 'summarize']
 
-_NAN2 = np.full(2, np.nan)
-_NAN3 = np.full(3, np.nan)
 _LOCAL = pin.ReferenceFrame.LOCAL
 
 #: Diagnostic levels, as in diagnostic_msgs/DiagnosticStatus.
@@ -101,7 +111,7 @@ class StabilityResult:
 class _Contact:
     params: ContactParams
     frame_id: int
-    sole_in_frame: np.ndarray  # (N, 3) homogeneous-free points of the sole, z = 0
+    sole_in_frame: np.ndarray  # (2, N): sole vertices in the contact frame (z = 0)
     detector: ContactDetector
     wrench_frames: dict[str, int] = field(default_factory=dict)
 
@@ -119,14 +129,16 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
     Raises:
         InputError: NaN or a quaternion far from unit norm.
     """
-    quat = odometry.orientation_in_world
-    check_finite('odometry', np.concatenate([odometry.position_in_world, quat,
-                                             odometry.linear_velocity_in_base,
-                                             odometry.angular_velocity_in_base]))
-    norm = float(np.linalg.norm(quat))
+    values = [*odometry.position_in_world.tolist(), *odometry.orientation_in_world.tolist(),
+              *odometry.linear_velocity_in_base.tolist(),
+              *odometry.angular_velocity_in_base.tolist()]
+    if not all(map(math.isfinite, values)):
+        raise InputError('odometry holds NaN or Inf')
+    x, y, z, w = values[3:7]
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > 1e-3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
-    rotation = pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).normalized().matrix()
+    rotation = pin.Quaternion(w / norm, x / norm, y / norm, z / norm).matrix()
     world_to_frame = pin.SE3(rotation, odometry.position_in_world)
     world_to_root = world_to_frame * frame_in_root.inverse()
     twist = frame_in_root.act(pin.Motion(odometry.linear_velocity_in_base,
@@ -134,8 +146,58 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
     return pin.SE3ToXYZQUAT(world_to_root), twist.vector
 
 
+def describe(criteria: Criteria, i: int, contacts: tuple[str, ...]) -> list[tuple[int, str]]:
+    """The diagnostics of row ``i``: ``(level, message)`` pairs."""
+    flags = int(criteria.flags[i])
+    out: list[tuple[int, str]] = []
+    if flags & FAILED:
+        out.append((ERROR, 'sample could not be processed'))
+    if flags & TIME_JUMP:
+        out.append((WARN, 'time jumped backwards: filters reset'))
+    if flags & ACCELERATION_UNKNOWN:
+        out.append((WARN, 'accelerations not known yet (first sample)'))
+    for name, state in zip(contacts, criteria.wrench_state[i], strict=True):
+        if state == WRENCH_MISSING:
+            out.append((WARN, f'{name}: wrench missing or stale'))
+        elif state == WRENCH_INVALID:
+            out.append((WARN, f'{name}: wrench holds NaN/Inf'))
+    if flags & NO_SUPPORT and not flags & FAILED:
+        out.append((WARN, 'no support contact active'))
+    for name, bit in OUTSIDE.items():
+        if flags & bit:
+            margin = float(criteria.margins[i, MARGIN_POINTS.index(name)])
+            out.append((WARN, f'{name} outside the support polygon by {-margin * 1000:.0f} mm'))
+    return out
+
+
+def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
+    """How many rows of ``criteria`` carry each diagnostic (vectorized :func:`describe`)."""
+    flags = criteria.flags
+    counts: dict[str, int] = {}
+
+    def count(message: str, rows: np.ndarray) -> None:
+        n = int(np.count_nonzero(rows))
+        if n:
+            counts[message] = counts.get(message, 0) + n
+
+    count('time jumped backwards: filters reset', flags & TIME_JUMP)
+    count('accelerations not known yet (first sample)', flags & ACCELERATION_UNKNOWN)
+    for k, name in enumerate(contacts):
+        count(f'{name}: wrench missing or stale', criteria.wrench_state[:, k] == WRENCH_MISSING)
+        count(f'{name}: wrench holds NaN/Inf', criteria.wrench_state[:, k] == WRENCH_INVALID)
+    count('no support contact active', (flags & NO_SUPPORT) & ~(flags & FAILED))
+    for name, bit in OUTSIDE.items():
+        count(f'{name} outside the support polygon', flags & bit)
+    return counts
+
+
 class StabilityMonitor:
     """Compute every stability criterion of SPEC.md for a stream of aligned samples.
+
+    The work is split in two: :meth:`measure` does the stateful, per-sample part (joint
+    mapping, base state, filters, contact detection, Pinocchio) into a row of a
+    :class:`~.criteria.MeasuredBatch`; :meth:`finish` computes every criterion for a whole
+    batch with array operations. :meth:`update` is both for one sample.
 
     Args:
         model: The robot model.
@@ -162,19 +224,29 @@ class StabilityMonitor:
             self.contacts = []
             for contact in params.contacts:
                 fid = model.frame_id(contact.frame, what=f"parameter '{contact.name}.frame'")
-                sole = np.zeros((len(contact.sole_vertices), 3))
-                sole[:, :2] = contact.sole_vertices_in_frame
                 self.contacts.append(_Contact(
-                    params=contact, frame_id=fid, sole_in_frame=sole,
+                    params=contact, frame_id=fid,
+                    sole_in_frame=contact.sole_vertices_in_frame.T.copy(),
                     detector=ContactDetector(contact.contact_force_threshold,
                                              params.contact_release_ratio)))
         except ModelError as err:
             raise ConfigError(str(err)) from err
+        self.contact_names = tuple(c.params.name for c in self.contacts)
+        self.support = np.array([c.params.support for c in self.contacts])
+        self.max_sole_vertices = sum(len(c.params.sole_vertices) for c in self.contacts
+                                     if c.params.support)
         self._velocity_filter = Differentiator(params.acceleration_cutoff)
         self._acceleration_filter = Differentiator(params.acceleration_cutoff)
         self._last_stamp: int | None = None
         self._stance_anchor: tuple[int, pin.SE3] | None = None  # (contact index, oMsole)
+        self._single = self.new_batch(1)
+        self._neutral = self.robot.neutral()
+        self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
+
+    def new_batch(self, capacity: int) -> MeasuredBatch:
+        """An empty batch sized for this robot."""
+        return MeasuredBatch(capacity, len(self.contacts), max(self.max_sole_vertices, 1))
 
     # ----------------------------------------------------------------- state handling
     def reset(self) -> None:
@@ -199,69 +271,119 @@ class StabilityMonitor:
             contact.wrench_frames[frame] = fid
         return fid
 
-    # ----------------------------------------------------------------- the entry point
+    # ----------------------------------------------------------------- entry points
     def update(self, sample: Sample) -> StabilityResult:
-        """Process one aligned sample.
+        """Process one aligned sample: :meth:`measure` then :meth:`finish` it alone.
 
         Raises:
-            InputError: the joint-state sample cannot be used (missing joints, NaN, a wrench
-                in an unknown frame). The monitor's state is left as before the call.
+            InputError: the sample cannot be used (see :meth:`measure`).
         """
-        diagnostics: list[tuple[int, str]] = []
+        batch = self._single
+        batch.clear()
+        self.measure(sample, batch)
+        return self.result(self.finish(batch), 0)
+
+    def finish(self, batch: MeasuredBatch) -> Criteria:
+        """Every criterion for the rows of ``batch``."""
+        return compute_criteria(batch, mass=self.mass, gravity=self.gravity,
+                                ground_height=self.ground_height, support=self.support)
+
+    def result(self, criteria: Criteria, i: int) -> StabilityResult:
+        """Row ``i`` of ``criteria`` as a :class:`StabilityResult`."""
+        count = int(criteria.polygon_count[i])
+        margins = criteria.margins[i]
+        return StabilityResult(
+            stamp_ns=int(criteria.stamp_ns[i]),
+            contacts=tuple(n for n, a in zip(self.contact_names, criteria.active[i],
+                                             strict=True) if a),
+            com=criteria.com[i], com_velocity=criteria.com_velocity[i],
+            gcom=criteria.gcom[i], cop=criteria.cop[i],
+            cop_per_contact={n: criteria.cop_per_contact[i, k]
+                             for k, n in enumerate(self.contact_names)},
+            zmp=criteria.zmp[i], fri=criteria.fri[i], zram=criteria.zram[i],
+            zram_model=criteria.zram_model[i], capture_point=criteria.capture_point[i],
+            hg=criteria.hg[i], hgdot=criteria.hgdot[i],
+            hgdot_measured=criteria.hgdot_measured[i],
+            ground_reaction_measured=criteria.ground_reaction_measured[i],
+            support_polygon=criteria.polygon[i, :count],
+            margins={p: float(margins[k]) for k, p in enumerate(MARGIN_POINTS)},
+            margin_vectors={p: criteria.margin_vectors[i, k]
+                            for k, p in enumerate(MARGIN_POINTS)},
+            step=criteria.step[i], com_shift=criteria.com_shift[i],
+            com_shift_residual=float(criteria.com_shift_residual[i]),
+            com_acceleration_change=criteria.com_acceleration_change[i],
+            com_acceleration_residual=float(criteria.com_acceleration_residual[i]),
+            diagnostics=describe(criteria, i, self.contact_names))
+
+    def measure(self, sample: Sample, batch: MeasuredBatch) -> None:
+        """Measure one aligned sample into the next row of ``batch``.
+
+        Raises:
+            InputError: the joint-state sample cannot be used (NaN, sizes that disagree,
+                missing odometry); :class:`InputMismatchError` when the inputs do not fit
+                the model (missing joints, a wrench in an unknown frame). Neither the
+                monitor's state nor the batch is changed then.
+        """
+        flags = 0
         joints = sample.joints
         stamp = joints.stamp_ns
         model, data = self.model, self.data
 
         # Time: duplicates keep the filters, a jump backwards resets them.
         dt = 0.0
-        if self._last_stamp is not None:
+        jumped = self._last_stamp is not None and stamp < self._last_stamp
+        if self._last_stamp is not None and not jumped:
             dt = (stamp - self._last_stamp) * 1e-9
-            if dt < 0.0:
-                self.reset()
-                self.time_jumps += 1
-                diagnostics.append((WARN, 'time jumped backwards: filters reset'))
-                dt = 0.0
 
         # Joints.
-        position = np.asarray(joints.position, dtype=float)
+        position = joints.position
         if len(position) != len(joints.names):
             raise InputError(f'joint_states has {len(joints.names)} names but '
                              f'{len(position)} positions')
         mapping = self.robot.joint_map(joints.names)
-        q = self.robot.neutral()
-        self.robot.joint_configuration(mapping, position, q)
+        q = self._neutral.copy()
+        self.robot.joint_configuration(mapping, np.asarray(position, dtype=float), q)
         check_finite('joint_states positions', q)
         v = np.zeros(model.nv)
+        velocity = joints.velocity
         use_message = (self.params.velocity_source != 'differentiate'
-                       and joints.velocity is not None and len(joints.velocity) > 0)
+                       and velocity is not None and len(velocity) > 0)
         if use_message:
-            assert joints.velocity is not None
-            if len(joints.velocity) != len(joints.names):
+            assert velocity is not None
+            if len(velocity) != len(joints.names):
                 raise InputError(f'joint_states has {len(joints.names)} names but '
-                                 f'{len(joints.velocity)} velocities')
-            v[mapping.idx_v] = np.asarray(joints.velocity, dtype=float)[mapping.message_index]
+                                 f'{len(velocity)} velocities')
+            v[mapping.idx_v] = np.asarray(velocity, dtype=float)[mapping.message_index]
             check_finite('joint_states velocities', v)
         elif self.params.velocity_source == 'message':
             raise InputError('joint_states has no velocities (velocity_source: message)')
 
         # Wrenches are checked before any state changes.
         wrench_of: list[WrenchSample | None] = []
+        wrench_state = []
         for contact in self.contacts:
             wrench = sample.wrenches.get(contact.params.name)
+            state = WRENCH_MISSING
             if wrench is not None:
                 self._wrench_frame_id(contact, wrench.frame)
-                if not (np.isfinite(wrench.force_in_frame).all()
-                        and np.isfinite(wrench.torque_in_frame).all()):
-                    diagnostics.append((WARN, f'{contact.params.name}: wrench holds NaN/Inf'))
-                    wrench = None
+                state = WRENCH_OK
+                if not all(map(math.isfinite, [*wrench.force_in_frame.tolist(),
+                                               *wrench.torque_in_frame.tolist()])):
+                    state, wrench = WRENCH_INVALID, None
             wrench_of.append(wrench)
+            wrench_state.append(state)
 
-        # Base pose and twist.
         stance_mode = self.params.base.source == 'stance_foot'
         if not stance_mode:
             if sample.odometry is None:
                 raise InputError('no odometry within odometry_timeout (base.source: odometry)')
             q[:7], v[:6] = odometry_to_base(sample.odometry, self.base_in_root)
+
+        # From here on the sample is accepted: state changes.
+        if jumped:
+            self.reset()
+            self.time_jumps += 1
+            flags |= TIME_JUMP
         if not use_message:
             rates = self._velocity_filter.update(self.robot.joint_positions_of(q), dt)
             v[mapping.idx_v] = 0.0 if rates is None else rates
@@ -275,7 +397,6 @@ class StabilityMonitor:
             if wrench is None:
                 active.append(contact.detector.active)
                 normal_force.append(float('nan'))
-                diagnostics.append((WARN, f'{contact.params.name}: wrench missing or stale'))
                 continue
             relative = (data.oMf[contact.frame_id].rotation.T
                         @ data.oMf[contact.wrench_frames[wrench.frame]].rotation)
@@ -288,23 +409,17 @@ class StabilityMonitor:
 
         # Accelerations: differentiate v (for the free-flyer, a = d/dt of the body twist).
         acceleration = self._acceleration_filter.update(v, dt)
-        accelerations_known = acceleration is not None
-        a = np.zeros(model.nv) if acceleration is None else acceleration.copy()
-        if not accelerations_known:
-            diagnostics.append((WARN, 'accelerations unknown on the first sample'))
-        if stance_mode and accelerations_known:
+        a = None if acceleration is None else acceleration.copy()
+        if stance_mode and a is not None:
             stance = self._stance_index(active, normal_force)
             if stance is not None:
                 _, a = self._fixed_frame_motion(self.fixed_data, q, v[6:], a[6:],
                                                 self.contacts[stance].frame_id)
-
         self._last_stamp = stamp
-        return self.evaluate(stamp, q, v, a if accelerations_known else None, wrench_of,
-                             active, diagnostics)
+        self._fill(batch, stamp, q, v, a, wrench_of, active, flags, wrench_state)
 
     def evaluate(self, stamp_ns: int, q: np.ndarray, v: np.ndarray, a: np.ndarray | None,
-                 wrenches: list[WrenchSample | None], active: list[bool],
-                 diagnostics: list[tuple[int, str]] | None = None) -> StabilityResult:
+                 wrenches: list[WrenchSample | None], active: list[bool]) -> StabilityResult:
         """Every criterion for a known state (no estimation, no filter state touched).
 
         Args:
@@ -313,139 +428,77 @@ class StabilityMonitor:
             v: Pinocchio velocity (base twist in base axes, then joint rates).
             a: Pinocchio acceleration, or None when unknown (model ZMP, FRI and model
                 ``Hdot_G`` are then undefined).
-            wrenches: Per contact (parameter order), its wrench or None; frames must have
-                been checked by :meth:`update` or be URDF frames.
+            wrenches: Per contact (parameter order), its wrench or None.
             active: Per contact, whether it is in contact.
-            diagnostics: Diagnostics gathered so far; extended in place.
+
+        Raises:
+            InputMismatchError: a wrench frame is not in the URDF.
         """
-        diagnostics = [] if diagnostics is None else diagnostics
-        model, data = self.model, self.data
-        wrench_of = wrenches
-        accelerations_known = a is not None
-        if a is None:
-            a = np.zeros(model.nv)
-        for contact, wrench in zip(self.contacts, wrench_of, strict=True):
+        for contact, wrench in zip(self.contacts, wrenches, strict=True):
             if wrench is not None:
                 self._wrench_frame_id(contact, wrench.frame)
+        batch = self.new_batch(1)
+        states = [WRENCH_MISSING if w is None else WRENCH_OK for w in wrenches]
+        self._fill(batch, stamp_ns, q, v, a, wrenches, active, 0, states)
+        return self.result(self.finish(batch), 0)
 
-        # Centroidal dynamics of the measured motion.
-        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
-        pin.updateFramePlacements(model, data)
-        com = data.com[0].copy()
-        hg = data.hg.angular.copy()
-        com_velocity = data.hg.linear / self.mass
-        gravity_vec = np.array([0.0, 0.0, -self.gravity])
-        model_reaction = data.dhg.linear - self.mass * gravity_vec
-        if accelerations_known:
-            hgdot = data.dhg.angular.copy()
-            zmp = physics.ground_point_of_wrench(model_reaction, hgdot, com, self.ground_height)
-            zram_model = physics.zram_point(com, model_reaction, self.ground_height)
+    def _fill(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
+              a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
+              flags: int, wrench_state: list[int]) -> None:
+        """Pinocchio's centroidal quantities, world wrenches and soles into a batch row."""
+        model, data = self.model, self.data
+        i = batch.size
+        if a is None:
+            flags |= ACCELERATION_UNKNOWN
+            pin.computeCentroidalMomentum(model, data, q, v)
+            batch.dhg[i] = np.nan
         else:
-            hgdot, zmp, zram_model = _NAN3, _NAN2, _NAN2
-        gcom = com[:2].copy()
-        cp = physics.capture_point(com, com_velocity, self.gravity, self.ground_height)
-
-        force_world: list[np.ndarray | None] = []
-        torque_world_at_origin: list[np.ndarray | None] = []
-        origin_world: list[np.ndarray | None] = []
-        for contact, wrench in zip(self.contacts, wrench_of, strict=True):
+            pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+            batch.dhg[i] = data.dhg.vector
+        pin.updateFramePlacements(model, data)
+        batch.stamp_ns[i] = stamp
+        batch.flags[i] = flags
+        batch.active[i] = active
+        batch.wrench_state[i] = wrench_state
+        batch.com[i] = data.com[0]
+        batch.hg[i] = data.hg.angular
+        batch.com_velocity[i] = data.hg.linear / self.mass
+        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
             if wrench is None:
-                force_world.append(None)
-                torque_world_at_origin.append(None)
-                origin_world.append(None)
+                batch.force[i, k] = np.nan
+                batch.torque[i, k] = np.nan
+                batch.origin[i, k] = np.nan
                 continue
             placement = data.oMf[contact.wrench_frames[wrench.frame]]
-            force_world.append(placement.rotation @ wrench.force_in_frame)
-            torque_world_at_origin.append(placement.rotation @ wrench.torque_in_frame)
-            origin_world.append(placement.translation.copy())
-
-        # Measured wrenches: per-contact CoP, support reaction, Hdot_G by Eq. 5.
-        cop_per_contact: dict[str, np.ndarray] = {}
-        support_force = np.zeros(3)
-        support_moment_at_com = np.zeros(3)
-        total_force = np.zeros(3)
-        total_moment_at_com = np.zeros(3)
-        measured_ok = True
-        for contact, f, tau, origin, is_active in zip(
-                self.contacts, force_world, torque_world_at_origin, origin_world, active,
-                strict=True):
-            name = contact.params.name
-            if f is None or tau is None or origin is None:
-                cop_per_contact[name] = _NAN2
-                measured_ok = False
+            rotation = placement.rotation
+            batch.force[i, k] = rotation @ wrench.force_in_frame
+            batch.torque[i, k] = rotation @ wrench.torque_in_frame
+            batch.origin[i, k] = placement.translation
+        count = 0
+        supporting = 0
+        upright = True
+        for contact, is_active in zip(self.contacts, active, strict=True):
+            if not (is_active and contact.params.support):
                 continue
-            moment_at_com = tau + np.cross(origin - com, f)
-            total_force += f
-            total_moment_at_com += moment_at_com
-            if contact.params.support:
-                cop_per_contact[name] = (
-                    physics.ground_point_of_wrench(f, tau, origin, self.ground_height)
-                    if is_active else _NAN2)
-                support_force += f
-                support_moment_at_com += moment_at_com
-        any_support = any(a_ and c.params.support for a_, c in zip(active, self.contacts,
-                                                                  strict=True))
-        if measured_ok and any_support:
-            cop = physics.ground_point_of_wrench(support_force, support_moment_at_com, com,
-                                                 self.ground_height)
-            zram = physics.zram_point(com, support_force, self.ground_height)
-            hgdot_measured = total_moment_at_com
+            placement = data.oMf[contact.frame_id]
+            rotation = placement.rotation
+            sole = contact.sole_in_frame
+            m = sole.shape[1]
+            batch.sole_xy[i, count:count + m] = (
+                (rotation[:2, :2] @ sole).T + placement.translation[:2])
+            upright = upright and rotation[2, 2] > 0.0
+            count += m
+            supporting += 1
+        batch.sole_count[i] = count
+        batch.single_sole[i] = supporting == 1 and upright
+        if supporting == 1 and a is not None:
+            stance = next(k for k, c in enumerate(self.contacts)
+                          if active[k] and c.params.support)
+            batch.fri_wrench[i] = self._fri_wrench(q, v[6:], a[6:],
+                                                   self.contacts[stance].frame_id)
         else:
-            cop, zram = _NAN2, _NAN2
-            hgdot_measured = total_moment_at_com if measured_ok else _NAN3
-            if not any_support:
-                diagnostics.append((WARN, 'no support contact active'))
-
-        # FRI point: single support only, from the stance-foot-fixed reconstruction.
-        support_active = [i for i, c in enumerate(self.contacts)
-                          if active[i] and c.params.support]
-        fri = _NAN2
-        if len(support_active) == 1 and accelerations_known:
-            fri = self.fri_point(q, v[6:], a[6:], self.contacts[support_active[0]].frame_id)
-
-        # Support polygon and margins.
-        if support_active:
-            soles = [(data.oMf[self.contacts[i].frame_id].rotation
-                      @ self.contacts[i].sole_in_frame.T).T
-                     + data.oMf[self.contacts[i].frame_id].translation
-                     for i in support_active]
-            polygon = convex_hull(np.vstack(soles)[:, :2])
-        else:
-            polygon = np.zeros((0, 2))
-        points = np.vstack([cop, zmp, fri, zram, gcom, cp])
-        margin, to_boundary = signed_margins(points, polygon)
-        margins = {name: float(margin[i]) for i, name in enumerate(MARGIN_POINTS)}
-        vectors = {name: to_boundary[i] for i, name in enumerate(MARGIN_POINTS)}
-        for name in ('zram', 'fri', 'zmp', 'cp'):
-            if margins[name] < 0.0:
-                diagnostics.append((WARN, f'{name} outside the support polygon '
-                                          f'by {-margins[name] * 1000:.0f} mm'))
-
-        # Recovery strategies, from the measured wrenches.
-        if np.isfinite(cop).all():
-            cop3 = np.array([cop[0], cop[1], self.ground_height])
-            sigma = hgdot_measured - np.cross(cop3 - com, support_force)
-            step = physics.step_to_capture(zram, polygon, com, support_force, sigma,
-                                           self.ground_height)
-            shift, shift_residual = physics.com_shift(total_force, hgdot_measured)
-            accel_change, accel_residual = physics.com_acceleration_change(
-                cop3 - com, hgdot_measured, self.mass)
-        else:
-            step = shift = accel_change = _NAN3
-            shift_residual = accel_residual = float('nan')
-
-        return StabilityResult(
-            stamp_ns=stamp_ns,
-            contacts=tuple(c.params.name for c, a_ in zip(self.contacts, active, strict=True)
-                           if a_),
-            com=com, com_velocity=com_velocity, gcom=gcom, cop=cop,
-            cop_per_contact=cop_per_contact, zmp=zmp, fri=fri, zram=zram,
-            zram_model=zram_model, capture_point=cp, hg=hg, hgdot=hgdot,
-            hgdot_measured=hgdot_measured, ground_reaction_measured=support_force,
-            support_polygon=polygon, margins=margins, margin_vectors=vectors, step=step,
-            com_shift=shift, com_shift_residual=shift_residual,
-            com_acceleration_change=accel_change, com_acceleration_residual=accel_residual,
-            diagnostics=diagnostics)
+            batch.fri_wrench[i] = np.nan
+        batch.size = i + 1
 
     # ----------------------------------------------------------------- stance foot
     def _fixed_frame_motion(self, data: pin.Data, q: np.ndarray, joint_velocity: np.ndarray,
@@ -476,25 +529,27 @@ class StabilityMonitor:
         a[:6] = -frame_in_base.act(alpha_0).vector
         return v, a
 
-    def fri_point(self, q: np.ndarray, joint_velocity: np.ndarray,
-                  joint_acceleration: np.ndarray, stance_frame_id: int) -> np.ndarray:
-        """FRI point [m] of the stance foot whose sole frame is ``stance_frame_id``.
+    def _fri_wrench(self, q: np.ndarray, joint_velocity: np.ndarray,
+                    joint_acceleration: np.ndarray, stance_frame_id: int) -> np.ndarray:
+        """Ground reaction, ``Hdot_G`` and CoM of the stance-foot-fixed motion, (9,).
 
         The FRI point is where the ground reaction would have to act for the stance foot
         to stay at rest (FRI paper Eq. 6-8: the tangential moment, about F, of gravity and
         inertia of every segment but the foot, plus the foot's weight, vanishes). For the
         motion reconstructed with the foot at rest (:meth:`_fixed_frame_motion`) the foot
         has no acceleration and no Hdot, so that sum over all segments *is* the total one,
-        and F is the ZMP of the reconstructed motion: the ground point of
-        ``(m (a'_G - g), Hdot'_G)`` about the reconstructed CoM acceleration ``a'_G``.
+        and F is the ZMP of the reconstructed motion: the ground point of the wrench
+        ``(m (a'_G - g_vec), Hdot'_G)`` about the CoM.
         """
         data = self.fixed_data
         v, a = self._fixed_frame_motion(data, q, joint_velocity, joint_acceleration,
                                         stance_frame_id)
         pin.computeCentroidalMomentumTimeVariation(self.model, data, q, v, a)
-        reaction = data.dhg.linear + np.array([0.0, 0.0, self.mass * self.gravity])
-        return physics.ground_point_of_wrench(reaction, data.dhg.angular, data.com[0],
-                                              self.ground_height)
+        out = np.empty(9)
+        out[:3] = data.dhg.linear + self._weight
+        out[3:6] = data.dhg.angular
+        out[6:] = data.com[0]
+        return out
 
     def _stance_index(self, active: list[bool], normal_force: list[float]) -> int | None:
         """The stance contact: the active support contact with the largest normal force."""

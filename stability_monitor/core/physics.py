@@ -23,11 +23,21 @@ ZMP: with ``c = G`` the formula above becomes
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .geometry import most_violated_edge, signed_margins
 
 Z_AXIS = np.array([0.0, 0.0, 1.0])
+_ZERO3 = np.zeros(3)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (``np.cross`` costs ~40 us a call in numpy 2.x)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def ground_point_of_wrench(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
@@ -45,17 +55,18 @@ def ground_point_of_wrench(force: np.ndarray, moment: np.ndarray, about: np.ndar
     Returns:
         Point ``(x, y)`` on the ground [m], or NaN when ``|f_z|`` is too small.
     """
-    fz = force[2]
+    fx, fy, fz = force.tolist()
     if not abs(fz) > min_normal_force:
         return np.array([np.nan, np.nan])
-    dz = ground_height - about[2]
-    return np.array([about[0] + (dz * force[0] - moment[1]) / fz,
-                     about[1] + (dz * force[1] + moment[0]) / fz])
+    cx, cy, cz = about.tolist()
+    mx, my, _ = moment.tolist()
+    dz = ground_height - cz
+    return np.array([cx + (dz * fx - my) / fz, cy + (dz * fy + mx) / fz])
 
 
 def zram_point(com_in_world: np.ndarray, force: np.ndarray, ground_height: float) -> np.ndarray:
     """ZRAM point (= CMP): ground point of the line through the CoM along ``force`` [m]."""
-    return ground_point_of_wrench(force, np.zeros(3), com_in_world, ground_height)
+    return ground_point_of_wrench(force, _ZERO3, com_in_world, ground_height)
 
 
 def capture_point(com_in_world: np.ndarray, com_velocity_in_world: np.ndarray,
@@ -65,11 +76,13 @@ def capture_point(com_in_world: np.ndarray, com_velocity_in_world: np.ndarray,
     ``xi = G + Gdot / omega`` on the ground, ``omega = sqrt(g / (G_z - h))``: the point where
     the LIP comes to rest over its pivot (``x(t) -> xi`` with the pivot at ``xi``).
     """
-    height = com_in_world[2] - ground_height
+    gx, gy, gz = com_in_world.tolist()
+    height = gz - ground_height
     if not height > 1e-6:
         return np.array([np.nan, np.nan])
-    omega = float(np.sqrt(gravity / height))
-    return np.asarray(com_in_world[:2] + com_velocity_in_world[:2] / omega)
+    vx, vy, _ = com_velocity_in_world.tolist()
+    scale = math.sqrt(height / gravity)  # 1 / omega
+    return np.array([gx + vx * scale, gy + vy * scale])
 
 
 def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
@@ -83,15 +96,18 @@ def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
         ``(x, residual)`` where residual = ``(b·c)/|b|`` is the unsolvable component of
         ``c`` along ``b`` (its norm); NaN when ``b`` is zero.
     """
-    b2 = float(b @ b)
+    b0, b1, b2_ = b.tolist()
+    c0, c1, c2 = c.tolist()
+    b2 = b0 * b0 + b1 * b1 + b2_ * b2_
     if not b2 > 1e-18:
         return np.full(3, np.nan), float('nan')
-    return np.cross(b, c) / b2, float(abs(b @ c)) / np.sqrt(b2)
+    x = np.array([b1 * c2 - b2_ * c1, b2_ * c0 - b0 * c2, b0 * c1 - b1 * c0]) / b2
+    return x, abs(b0 * c0 + b1 * c1 + b2_ * c2) / math.sqrt(b2)
 
 
 def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.ndarray,
                     support_force: np.ndarray, other_moment_about_com: np.ndarray,
-                    ground_height: float) -> np.ndarray:
+                    ground_height: float, *, zram_margin: float | None = None) -> np.ndarray:
     """Strategy 1: edge shift ``d (k × e)`` that brings the ZRAM point into the polygon.
 
     The edge ``JK`` of the polygon that the ZRAM point ``A`` lies furthest beyond is moved
@@ -108,25 +124,27 @@ def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.n
         other_moment_about_com: ``sigma``: every other moment about ``G`` [N m] (non-support
             contacts, and the normal moment of the ground), shape (3,).
         ground_height: Ground height [m].
+        zram_margin: The ZRAM point's signed margin, when already known [m].
 
     Returns:
         The shift vector in the world [m], shape (3,): zero when the ZRAM point is inside.
     """
     if not np.isfinite(zram_xy).all() or len(polygon) < 3:
         return np.full(3, np.nan)
-    margin, _ = signed_margins(zram_xy[None, :], polygon)
-    if margin[0] >= 0.0:
+    if zram_margin is None:
+        zram_margin = float(signed_margins(zram_xy[None, :], polygon)[0][0])
+    if zram_margin >= 0.0:
         return np.zeros(3)
     j = most_violated_edge(zram_xy, polygon)
     start = np.array([*polygon[j], ground_height])
     end = np.array([*polygon[(j + 1) % len(polygon)], ground_height])
-    e = (end - start) / np.linalg.norm(end - start)
-    normal = np.cross(Z_AXIS, e)
-    denominator = float(e @ np.cross(normal, support_force))
+    e = (end - start) / math.hypot(*(end - start)[:2].tolist())
+    normal = np.array([-e[1], e[0], 0.0])  # k × e
+    denominator = float(e @ cross(normal, support_force))
     if abs(denominator) < 1e-12:
         return np.full(3, np.nan)
     gj = start - com_in_world
-    d = -float(e @ (np.cross(gj, support_force) + other_moment_about_com)) / denominator
+    d = -float(e @ (cross(gj, support_force) + other_moment_about_com)) / denominator
     return d * normal
 
 

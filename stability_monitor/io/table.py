@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.monitor import MARGIN_POINTS, StabilityResult
+from ..core.criteria import FAILED, MARGIN_POINTS, Criteria
 
 SPEC_COLUMNS = (
     'com_x', 'com_y', 'com_z', 'gcom_x', 'gcom_y', 'cop_x', 'cop_y', 'zmp_x', 'zmp_y',
@@ -20,6 +20,12 @@ EXTRA_COLUMNS = (
     'com_shift_y', 'com_shift_z', 'com_shift_residual', 'com_acc_x', 'com_acc_y', 'com_acc_z',
     'com_acc_residual', 'level',
 )
+
+
+def levels(criteria: Criteria) -> np.ndarray:
+    """Diagnostic level per row: 2 (ERROR) failed, 1 (WARN) anything flagged, else 0."""
+    warned = ((criteria.flags & ~FAILED) != 0) | (criteria.wrench_state != 0).any(axis=1)
+    return np.where((criteria.flags & FAILED) != 0, 2, np.where(warned, 1, 0))
 
 
 class ResultTable:
@@ -59,52 +65,45 @@ class ResultTable:
         """One numeric column by name."""
         return self.values[:, self.columns.index(name) - 2]
 
-    def _grow(self) -> np.ndarray:
-        if len(self._stamps) == len(self._values):
-            grown = np.full((2 * len(self._values), self._values.shape[1]), np.nan)
-            grown[:len(self._values)] = self._values
+    def add(self, criteria: Criteria, contact_names: tuple[str, ...]) -> None:
+        """Append the rows of a batch of criteria."""
+        n = len(criteria)
+        start = len(self._stamps)
+        if start + n > len(self._values):
+            grown = np.full((max(2 * len(self._values), start + n), self._values.shape[1]),
+                            np.nan)
+            grown[:start] = self._values[:start]
             self._values = grown
-        return self._values[len(self._stamps)]
-
-    def add(self, result: StabilityResult) -> None:
-        """Append the row of one result."""
-        row = self._grow()
-        row[0:3] = result.com
-        row[3:5] = result.gcom
-        row[5:7] = result.cop
-        row[7:9] = result.zmp
-        row[9:11] = result.fri
-        row[11:13] = result.zram
-        row[13:15] = result.capture_point
-        row[15:18] = result.hg
-        row[18:21] = result.hgdot
-        row[21:24] = result.hgdot_measured
-        margins = result.margins
-        row[24:30] = [margins[p] for p in MARGIN_POINTS]
-        row[30:32] = result.zram_model
-        row[32:35] = result.step
-        row[35:38] = result.com_shift
-        row[38] = result.com_shift_residual
-        row[39:42] = result.com_acceleration_change
-        row[42] = result.com_acceleration_residual
-        row[43] = result.level
-        for i, name in enumerate(self.contacts):
-            row[44 + 2 * i:46 + 2 * i] = result.cop_per_contact.get(name, (np.nan, np.nan))
-        active = '+'.join(result.contacts)
-        if len(result.support_polygon) and (
-                not self.polygons or active != self._active[-1]
-                or result.stamp_ns - self.polygons[-1][0] >= self.polygon_period_ns):
-            self.polygons.append((result.stamp_ns, result.support_polygon.copy()))
-        self._stamps.append(result.stamp_ns)
-        self._active.append(active)
-
-    def add_failed(self, stamp_ns: int, level: int) -> None:
-        """Append a row for a sample that could not be processed (every quantity empty)."""
-        row = self._grow()
-        row[:] = np.nan
-        row[43] = level
-        self._stamps.append(stamp_ns)
-        self._active.append('')
+        rows = self._values[start:start + n]
+        rows[:, 0:3] = criteria.com
+        rows[:, 3:5] = criteria.gcom
+        rows[:, 5:7] = criteria.cop
+        rows[:, 7:9] = criteria.zmp
+        rows[:, 9:11] = criteria.fri
+        rows[:, 11:13] = criteria.zram
+        rows[:, 13:15] = criteria.capture_point
+        rows[:, 15:18] = criteria.hg
+        rows[:, 18:21] = criteria.hgdot
+        rows[:, 21:24] = criteria.hgdot_measured
+        rows[:, 24:30] = criteria.margins
+        rows[:, 30:32] = criteria.zram_model
+        rows[:, 32:35] = criteria.step
+        rows[:, 35:38] = criteria.com_shift
+        rows[:, 38] = criteria.com_shift_residual
+        rows[:, 39:42] = criteria.com_acceleration_change
+        rows[:, 42] = criteria.com_acceleration_residual
+        rows[:, 43] = levels(criteria)
+        rows[:, 44:44 + 2 * len(self.contacts)] = criteria.cop_per_contact.reshape(n, -1)
+        active = ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)
+                  for row in criteria.active.tolist()]
+        for i in range(n):
+            stamp = int(criteria.stamp_ns[i])
+            count = int(criteria.polygon_count[i])
+            if count and (not self.polygons or (self._active and active[i] != self._active[-1])
+                          or stamp - self.polygons[-1][0] >= self.polygon_period_ns):
+                self.polygons.append((stamp, criteria.polygon[i, :count].copy()))
+            self._stamps.append(stamp)
+            self._active.append(active[i])
 
     def write_csv(self, path: Path) -> None:
         """Write the table; undefined values are empty fields."""

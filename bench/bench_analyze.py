@@ -1,0 +1,211 @@
+"""Benchmark ``stability-monitor analyze`` against a plain rosbags read + deserialize.
+
+Not a test. Writes (and caches) 60 s, 1 kHz bags: the project's humanoid simulated in
+MuJoCo (standing, swaying, single support), and Talos from example-robot-data when it is
+installed (synthetic smooth joint motion, static double-support wrenches). For each bag it
+measures, in the same run:
+
+* baseline: ``AnyReader`` over every input message + ``deserialize_cdr`` of each;
+* ``analyze`` writing the CSV only, and with the output MCAP and the plot;
+* where the time goes: read + fast decode, per-sample measurement (Pinocchio, filters),
+  the vectorized criteria, CSV writing, output-bag writing.
+
+Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from stability_monitor.analyze import analyze, write_outputs
+from stability_monitor.core import InputAligner, RobotModel, StabilityMonitor, load_params
+from stability_monitor.io import messages
+from stability_monitor.io.bag import (
+    JOINT_STATE,
+    ODOMETRY,
+    TYPESTORE,
+    WRENCH_STAMPED,
+    InputBag,
+    McapWriter,
+)
+from stability_monitor.io.table import ResultTable
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def humanoid_bag(path: Path, seconds: float) -> Path:
+    from stability_monitor.sim.humanoid import HumanoidSim
+    from stability_monitor.sim.record import record
+    from stability_monitor.sim.scenario import Scenario
+
+    params = load_params(ROOT / 'config' / 'sm_humanoid.yaml')
+    sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames={
+        'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'})
+    record(sim, Scenario('single_support', sim.joint_names), path, params, duration=seconds)
+    return path
+
+
+def talos_urdf() -> Path | None:
+    try:
+        import cmeel  # noqa: F401 - installed with example-robot-data
+    except ImportError:
+        return None
+    for entry in sys.path:
+        candidate = (Path(entry) / 'cmeel.prefix' / 'share' / 'example-robot-data' / 'robots'
+                     / 'talos_data' / 'robots' / 'talos_full_v2.urdf')
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def talos_bag(path: Path, urdf: Path, seconds: float) -> Path:
+    """Smooth random joint motion, base fixed, each foot carrying half the weight."""
+    os.environ['TALOS_URDF'] = str(urdf)
+    params = load_params(ROOT / 'config' / 'talos.yaml')
+    robot = RobotModel(urdf)
+    model, data = robot.model, robot.model.createData()
+    q = pin.neutral(model)
+    pin.framesForwardKinematics(model, data, q)
+    lift = -min(data.oMf[model.getFrameId(f'{s}_sole_link')].translation[2]
+                for s in ('left', 'right'))
+    rng = np.random.default_rng(0)
+    nj = len(robot.joint_names)
+    amplitude, frequency, phase = 0.05 * rng.random(nj), 0.2 + rng.random(nj), rng.random(nj)
+    weight = robot.mass * 9.81
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    with writer:
+        joints = writer.add_connection('/joint_states', JOINT_STATE, typestore=TYPESTORE)
+        odom = writer.add_connection('/odom', ODOMETRY, typestore=TYPESTORE)
+        wrench = {s: writer.add_connection(f'/{s}_foot/wrench', WRENCH_STAMPED,
+                                           typestore=TYPESTORE) for s in ('left', 'right')}
+        for k in range(round(seconds * 1000)):
+            t = k * 1e-3
+            stamp = 1_700_000_000_000_000_000 + k * 1_000_000
+            w = 2 * np.pi * frequency
+            position = amplitude * np.sin(w * t + phase)
+            velocity = amplitude * w * np.cos(w * t + phase)
+            for side in ('left', 'right'):
+                writer.write(wrench[side], stamp, messages.wrench_stamped(
+                    stamp, f'leg_{side}_6_link', np.array([0.0, 0.0, weight / 2]),
+                    np.zeros(3)))
+            writer.write(odom, stamp, messages.odometry(
+                stamp, 'world', 'base_link', np.array([0.0, 0.0, lift]),
+                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+            writer.write(joints, stamp, messages.joint_state(stamp, robot.joint_names,
+                                                             position, velocity))
+    del params
+    return path
+
+
+def baseline(path: Path) -> tuple[float, int]:
+    """Seconds to read and deserialize every message; number of joint-state samples."""
+    start = time.perf_counter()
+    samples = 0
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        for connection, _, raw in reader.messages():
+            TYPESTORE.deserialize_cdr(raw, connection.msgtype)
+            samples += connection.topic == '/joint_states'
+    return time.perf_counter() - start, samples
+
+
+def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, float]:
+    """Seconds spent in each stage of analyze, measured stage by stage."""
+    params = load_params(params_file)
+    out: dict[str, float] = {}
+    start = time.perf_counter()
+    with InputBag(path, params) as bag:
+        events = list(bag.events())
+    out['read + fast decode'] = time.perf_counter() - start
+    robot = RobotModel(urdf or Path(params.robot_description_file))
+    monitor = StabilityMonitor(robot, params)
+    aligner = InputAligner(params)
+    n = sum(e.kind == 'joints' for e in events)
+    batch = monitor.new_batch(n)
+    log_times = []
+    start = time.perf_counter()
+    for event in events:
+        if event.kind == 'wrench':
+            aligner.add_wrench(event.contact, event.sample)
+        elif event.kind == 'odometry':
+            aligner.add_odometry(event.sample)
+        else:
+            monitor.measure(aligner.sample(event.sample), batch)
+            log_times.append(event.log_time_ns)
+    out['measure (per sample: mapping, base, filters, Pinocchio, FRI)'] = \
+        time.perf_counter() - start
+    start = time.perf_counter()
+    criteria = monitor.finish(batch)
+    out['criteria (vectorized)'] = time.perf_counter() - start
+    folder = Path(tempfile.mkdtemp())
+    start = time.perf_counter()
+    table = ResultTable(monitor.contact_names, capacity=n)
+    table.add(criteria, monitor.contact_names)
+    table.write_csv(folder / 'stability.csv')
+    out['CSV'] = time.perf_counter() - start
+    start = time.perf_counter()
+    with McapWriter(folder / 'stability.mcap') as writer:
+        write_outputs(writer, criteria, log_times, params)
+    out['output MCAP'] = time.perf_counter() - start
+    shutil.rmtree(folder)
+    return out
+
+
+def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
+    base_s, samples = baseline(path)
+    params = load_params(params_file)
+    timings = {}
+    for label, bag, plot in (('analyze, CSV only', False, False),
+                             ('analyze, CSV + MCAP + plot', True, True)):
+        folder = Path(tempfile.mkdtemp())
+        start = time.perf_counter()
+        analyze(path, params, out_dir=folder, urdf=str(urdf) if urdf else None,
+                write_bag=bag, write_plot=plot)
+        timings[label] = time.perf_counter() - start
+        shutil.rmtree(folder)
+    print(f'\n## {name}: {samples} joint-state samples ({samples / 1000:.0f} s at 1 kHz)')
+    print('| run | seconds | samples/s | ratio to baseline |\n|---|---|---|---|')
+    print(f'| baseline: rosbags read + deserialize_cdr | {base_s:.2f} | '
+          f'{samples / base_s:,.0f} | 1.00 |')
+    for label, seconds in timings.items():
+        print(f'| {label} | {seconds:.2f} | {samples / seconds:,.0f} | '
+              f'{seconds / base_s:.2f} |')
+    print('\nwhere the time goes (stage by stage, µs per sample):')
+    for stage, seconds in breakdown(path, params_file, urdf).items():
+        print(f'  {stage:62s} {seconds / samples * 1e6:7.1f}')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=60.0)
+    parser.add_argument('--cache', type=Path, default=ROOT / 'bench' / '.cache')
+    args = parser.parse_args()
+    args.cache.mkdir(parents=True, exist_ok=True)
+    ours = args.cache / f'sm_humanoid_{args.seconds:.0f}s'
+    if not ours.exists():
+        print(f'simulating {args.seconds:.0f} s of the humanoid into {ours} ...')
+        humanoid_bag(ours, args.seconds)
+    run('sm_humanoid (23 joints)', ours, ROOT / 'config' / 'sm_humanoid.yaml', None)
+    urdf = talos_urdf()
+    if urdf is None:
+        print('\n(Talos skipped: pip install example-robot-data)')
+        return
+    talos = args.cache / f'talos_{args.seconds:.0f}s'
+    if not talos.exists():
+        talos_bag(talos, urdf, args.seconds)
+    os.environ['TALOS_URDF'] = str(urdf)
+    run('Talos (44 joints)', talos, ROOT / 'config' / 'talos.yaml', urdf)
+
+
+if __name__ == '__main__':
+    main()

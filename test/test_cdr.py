@@ -1,0 +1,109 @@
+"""The hand-written CDR decoders/encoders against rosbags' generic (de)serializer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stability_monitor.io import messages
+from stability_monitor.io.bag import TYPESTORE
+from stability_monitor.io.cdr import (
+    CdrError,
+    JointStateDecoder,
+    StampedEncoder,
+    decode_odometry,
+    decode_wrench_stamped,
+)
+
+names = st.lists(st.text(alphabet='abcdefghijklmnopqrstuvwxyz_0123456789', min_size=1,
+                         max_size=24), min_size=0, max_size=40, unique=True)
+finite = st.floats(-1e6, 1e6, allow_nan=False, width=64)
+stamps = st.integers(0, 2**31 - 1).map(lambda s: s * 1_000_000_000 + 123)
+frames = st.text(alphabet='abcdefghijklmnopqrstuvwxyz_/', min_size=0, max_size=30)
+
+
+@settings(max_examples=150, deadline=None)
+@given(names, stamps, st.booleans(), st.data())
+def test_joint_state_decoder(joint_names: list[str], stamp: int, with_velocity: bool,
+                             data: st.DataObject) -> None:
+    n = len(joint_names)
+    position = np.array(data.draw(st.lists(finite, min_size=n, max_size=n)))
+    velocity = np.array(data.draw(st.lists(finite, min_size=n, max_size=n)))
+    raw = messages.joint_state(stamp, tuple(joint_names), position,
+                               velocity if with_velocity else None)
+    decoder = JointStateDecoder()
+    for _ in range(2):  # the second decode takes the cached-names path
+        sample = decoder(raw)
+        reference = TYPESTORE.deserialize_cdr(raw, 'sensor_msgs/msg/JointState')
+        assert sample.stamp_ns == reference.header.stamp.sec * 1_000_000_000 + \
+            reference.header.stamp.nanosec
+        assert sample.names == tuple(reference.name)
+        assert np.array_equal(sample.position, reference.position)
+        if with_velocity and n:
+            assert sample.velocity is not None
+            assert np.array_equal(sample.velocity, reference.velocity)
+        else:
+            assert sample.velocity is None
+
+
+def test_joint_state_names_change_between_messages() -> None:
+    decoder = JointStateDecoder()
+    first = decoder(messages.joint_state(0, ('a', 'b'), np.array([1.0, 2.0])))
+    second = decoder(messages.joint_state(0, ('a', 'c'), np.array([1.0, 2.0])))
+    assert first.names == ('a', 'b')
+    assert second.names == ('a', 'c')
+
+
+@settings(max_examples=150, deadline=None)
+@given(stamps, frames, st.lists(finite, min_size=6, max_size=6))
+def test_wrench_decoder(stamp: int, frame: str, values: list[float]) -> None:
+    raw = messages.wrench_stamped(stamp, frame, np.array(values[:3]), np.array(values[3:]))
+    sample = decode_wrench_stamped(raw)
+    assert sample.stamp_ns == stamp
+    assert sample.frame == frame
+    assert np.array_equal(sample.force_in_frame, values[:3])
+    assert np.array_equal(sample.torque_in_frame, values[3:])
+
+
+@settings(max_examples=150, deadline=None)
+@given(stamps, frames, frames, st.lists(finite, min_size=13, max_size=13))
+def test_odometry_decoder(stamp: int, frame: str, child: str, values: list[float]) -> None:
+    raw = messages.odometry(stamp, frame, child, np.array(values[:3]), np.array(values[3:7]),
+                            np.array(values[7:10]), np.array(values[10:]))
+    sample, frame_id, child_id = decode_odometry(raw)
+    assert (frame_id, child_id) == (frame, child)
+    assert sample.stamp_ns == stamp
+    assert np.array_equal(sample.position_in_world, values[:3])
+    assert np.array_equal(sample.orientation_in_world, values[3:7])
+    assert np.array_equal(sample.linear_velocity_in_base, values[7:10])
+    assert np.array_equal(sample.angular_velocity_in_base, values[10:])
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamps, frames, st.lists(finite, min_size=3, max_size=3),
+       st.integers(0, 12))
+def test_encoders_round_trip(stamp: int, frame: str, values: list[float], count: int) -> None:
+    encoder = StampedEncoder(frame)
+    for msgtype, field in (('geometry_msgs/msg/PointStamped', 'point'),
+                           ('geometry_msgs/msg/Vector3Stamped', 'vector')):
+        msg = TYPESTORE.deserialize_cdr(encoder.triple(stamp, np.array(values)), msgtype)
+        assert msg.header.frame_id == frame
+        assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == stamp
+        out = getattr(msg, field)
+        assert [out.x, out.y, out.z] == values
+    points = np.arange(3 * count, dtype=float).reshape(count, 3)
+    polygon = TYPESTORE.deserialize_cdr(encoder.polygon(stamp, points),
+                                        'geometry_msgs/msg/PolygonStamped')
+    assert [[p.x, p.y, p.z] for p in polygon.polygon.points] == points.tolist()
+
+
+def test_truncated_and_foreign_buffers_are_refused() -> None:
+    raw = messages.joint_state(5, ('a', 'b'), np.array([1.0, 2.0]))
+    with pytest.raises(CdrError):
+        JointStateDecoder()(raw[:20])
+    with pytest.raises(CdrError):
+        decode_wrench_stamped(b'\x00\x00\x00\x00' + bytes(60))  # big-endian header
+    with pytest.raises(CdrError):
+        decode_odometry(messages.wrench_stamped(0, 'x', np.zeros(3), np.zeros(3)))
