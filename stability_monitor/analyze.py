@@ -84,13 +84,13 @@ def write_outputs(writer: McapWriter, criteria: Criteria, log_times: list[int],
     encoder = StampedEncoder(params.world_frame)
     h = params.ground_height
     stamps = criteria.stamp_ns.tolist()
+    times = np.asarray(log_times, dtype=np.int64)
     for topic in TRIPLE_TOPICS:
         values = topic.values(criteria, h)
-        defined = np.isfinite(values).all(axis=1).tolist()
-        name = f'{NODE_NAMESPACE}/{topic.name}'
-        for row, ok, stamp, log_time in zip(values, defined, stamps, log_times, strict=True):
-            if ok:
-                writer.write(name, topic.msgtype, log_time, encoder.triple(stamp, row))
+        defined = np.isfinite(values).all(axis=1)
+        data = encoder.triples(criteria.stamp_ns[defined], values[defined])
+        writer.write_many(f'{NODE_NAMESPACE}/{topic.name}', topic.msgtype,
+                          times[defined].tolist(), data)
     name = f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'
     for i, (stamp, log_time) in enumerate(zip(stamps, log_times, strict=True)):
         points = polygon_points(criteria, i, h)

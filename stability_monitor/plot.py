@@ -24,6 +24,10 @@ POINTS = {
 }
 
 
+#: Margins below this [mm] are drawn at it (an FRI far outside would flatten the plot).
+MARGIN_FLOOR_MM = 300.0
+
+
 def _unstable_spans(t: np.ndarray, unstable: np.ndarray) -> list[tuple[float, float]]:
     spans = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], unstable.astype(int), [0]])))
@@ -56,7 +60,13 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
             top.plot(x, y, color=colour, linewidth=1.0, label=label)
             finite = np.flatnonzero(np.isfinite(x))
             top.plot(x[finite[-1]], y[finite[-1]], 'o', color=colour, markersize=5)
-    top.set_aspect('equal', adjustable='datalim')
+    # Frame the view on the feet: points far outside (a fall) run off the edge.
+    if table.polygons:
+        corners = np.vstack([p for _, p in table.polygons])
+        low, high = corners.min(axis=0) - 0.35, corners.max(axis=0) + 0.35
+        top.set_xlim(low[0], high[0])
+        top.set_ylim(low[1], high[1])
+    top.set_aspect('equal', adjustable='box')
     top.set_xlabel('x [m] (world)')
     top.set_ylabel('y [m] (world)')
     top.set_title('Top view: support polygons (grey) and point trajectories (dot: last)')
@@ -64,16 +74,19 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
     top.grid(alpha=0.3)
 
     unstable = np.zeros(len(t), dtype=bool)
+    floor = -MARGIN_FLOOR_MM
     for prefix, label, colour in POINTS.values():
         margin = table.column(f'{prefix}_margin')
         if np.isfinite(margin).any():
-            margins.plot(t, margin * 1000.0, color=colour, linewidth=1.0, label=label)
+            margins.plot(t, np.maximum(margin * 1000.0, floor), color=colour, linewidth=1.0,
+                         label=label)
         if prefix in ('zram', 'fri'):
             unstable |= np.nan_to_num(margin, nan=1.0) < 0.0
     for start, stop in _unstable_spans(t, unstable):
         margins.axvspan(start, stop, color='#d62728', alpha=0.12, linewidth=0)
     margins.axhline(0.0, color='k', linewidth=0.8)
-    margins.set_ylabel('signed margin [mm] (+ inside)')
+    margins.set_ylim(floor * 1.05, None)
+    margins.set_ylabel(f'signed margin [mm] (+ inside; clipped at {floor:.0f})')
     margins.set_title('Stability margins; shaded: ZRAM or FRI point outside the polygon')
     margins.legend(loc='lower left', fontsize=8, ncol=3)
     margins.grid(alpha=0.3)
@@ -83,9 +96,16 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
                   label=f'model Hdot_G {axis}')
         rate.plot(t, table.column(f'hgdot_meas_{axis}'), style, color='#1f77b4',
                   linewidth=1.0, alpha=0.8, label=f'measured Hdot_G {axis} (Eq. 5)')
+    both = np.concatenate([table.column('hgdot_x'), table.column('hgdot_y'),
+                           table.column('hgdot_meas_x'), table.column('hgdot_meas_y')])
+    both = both[np.isfinite(both)]
+    if len(both):
+        low, high = np.percentile(both, [0.5, 99.5])
+        pad = 0.25 * (high - low) + 1e-3
+        rate.set_ylim(low - pad, high + pad)
     rate.set_xlabel('time [s]')
     rate.set_ylabel('Hdot_G [N m]')
-    rate.set_title('Rate of change of centroidal angular momentum')
+    rate.set_title('Rate of change of centroidal angular momentum (0.5-99.5 % range shown)')
     rate.legend(loc='best', fontsize=8, ncol=2)
     rate.grid(alpha=0.3)
     if title:

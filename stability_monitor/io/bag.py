@@ -225,6 +225,14 @@ class McapWriter:
         """Write one serialized message."""
         self._writer.add_message(self.channel(topic, msgtype), log_time_ns, data, log_time_ns)
 
+    def write_many(self, topic: str, msgtype: str, log_times_ns: list[int],
+                   data: list[bytes]) -> None:
+        """Write serialized messages of one topic."""
+        channel = self.channel(topic, msgtype)
+        add = self._writer.add_message
+        for log_time, message in zip(log_times_ns, data, strict=True):
+            add(channel, log_time, message, log_time)
+
     def __exit__(self, *exc: object) -> None:
         if self._writer is not None:
             self._writer.finish()

@@ -168,6 +168,23 @@ class StampedEncoder:
         return (self._header(stamp_ns) + self._pad8
                 + struct.pack('<3d', float(values[0]), float(values[1]), float(values[2])))
 
+    def triples(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
+        """Many :meth:`triple` messages at once (one buffer, sliced): (n,) stamps, (n, 3)."""
+        n = len(stamps_ns)
+        layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+                           ('frame', f'V{len(self._frame)}'), ('pad', f'V{len(self._pad8)}'),
+                           ('values', '<f8', (3,))])
+        records = np.zeros(n, dtype=layout)
+        records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+        records['sec'] = sec
+        records['nanosec'] = nanosec
+        records['frame'] = np.void(self._frame)
+        records['values'] = values
+        buffer = records.tobytes()
+        size = layout.itemsize
+        return [buffer[i * size:(i + 1) * size] for i in range(n)]
+
     def polygon(self, stamp_ns: int, points: np.ndarray) -> bytes:
         """A ``PolygonStamped`` from an (N, 3) array [m]."""
         body = np.ascontiguousarray(points, dtype='<f4').tobytes()

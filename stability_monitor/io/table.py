@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -108,10 +107,17 @@ class ResultTable:
     def write_csv(self, path: Path) -> None:
         """Write the table; undefined values are empty fields."""
         level = self.columns.index('level') - 2
+        numeric = ','.join(['%.9g'] * (len(self.columns) - 2))
         with path.open('w') as stream:
             stream.write(','.join(self.columns) + '\n')
-            for stamp, active, row in zip(self._stamps, self._active, self.values, strict=True):
-                fields = ['' if math.isnan(v) else f'{v:.9g}' for v in row.tolist()]
-                fields[level] = str(int(row[level]))
-                stream.write(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},{active},'
-                             + ','.join(fields) + '\n')
+            lines = []
+            for stamp, active, row in zip(self._stamps, self._active, self.values.tolist(),
+                                          strict=True):
+                row[level] = int(row[level])
+                lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},{active},'
+                             + numeric % tuple(row))
+                if len(lines) == 4096:
+                    stream.write('\n'.join(lines).replace('nan', '') + '\n')
+                    lines.clear()
+            if lines:
+                stream.write('\n'.join(lines).replace('nan', '') + '\n')
