@@ -8,6 +8,7 @@ import pytest
 
 from helpers import (
     GRAVITY,
+    URDF,
     configuration,
     external_wrench_from_rnea,
     frame_fixed_motion,
@@ -257,3 +258,56 @@ def test_zram_relation_ap_cross_r(robot: RobotModel, monitor: StabilityMonitor,
     lhs = np.cross(ap, result.ground_reaction_measured)
     assert np.allclose(lhs[:2], result.hgdot_measured[:2], atol=1e-8)
     assert np.linalg.norm(result.hgdot_measured[:2]) > 1e-2
+
+
+def test_odometry_of_a_frame_other_than_the_root(robot: RobotModel, params) -> None:
+    """Odometry of imu_link (rigid on base_link, offset 2 cm) gives the same base state as
+    odometry of base_link: pose composed with the offset, twist moved by the adjoint."""
+    from dataclasses import replace
+
+    from stability_monitor.core.params import BaseParams
+
+    rng = np.random.default_rng(11)
+    q = _standing(robot, rng, spread=0.2, yaw=0.7)
+    v = rng.normal(size=robot.nv)
+    model, data = robot.model, robot.model.createData()
+    pin.forwardKinematics(model, data, q, v)
+    imu = model.getFrameId('imu_link')
+    placement = pin.updateFramePlacement(model, data, imu)
+    twist = pin.getFrameVelocity(model, data, imu, pin.ReferenceFrame.LOCAL)
+    quat = pin.Quaternion(placement.rotation)
+    imu_odometry = OdometrySample(0, placement.translation.copy(),
+                                  np.array([quat.x, quat.y, quat.z, quat.w]),
+                                  twist.linear.copy(), twist.angular.copy())
+    results = []
+    for frame, odometry in (('base_link', _odometry(q, v, 0)), ('imu_link', imu_odometry)):
+        monitor = StabilityMonitor(RobotModel(URDF),
+                                   replace(params, base=BaseParams(frame=frame)))
+        for k in range(2):
+            sample = Sample(_joint_sample(robot, q, v, k), OdometrySample(
+                k, odometry.position_in_world, odometry.orientation_in_world,
+                odometry.linear_velocity_in_base, odometry.angular_velocity_in_base), {})
+            results.append(monitor.update(sample))
+    base, imu_based = results[1], results[3]
+    assert np.allclose(base.com, imu_based.com, atol=1e-12)
+    assert np.allclose(base.com_velocity, imu_based.com_velocity, atol=1e-12)
+    assert np.allclose(base.hg, imu_based.hg, atol=1e-12)
+    # And the CoM velocity is Pinocchio's for the true v (the twist conversion is right).
+    pin.centerOfMass(model, data, q, v)
+    assert np.allclose(base.com_velocity, data.vcom[0], atol=1e-12)
+
+
+def test_time_jump_backwards_resets_the_filters(robot: RobotModel,
+                                                monitor: StabilityMonitor) -> None:
+    q = _standing(robot)
+    v = np.zeros(robot.nv)
+    stamps = [5_000_000, 6_000_000, 7_000_000, 1_000_000, 2_000_000]
+    results = [monitor.update(Sample(_joint_sample(robot, q, v, s), _odometry(q, v, s), {}))
+               for s in stamps]
+    assert np.isnan(results[0].zmp).all()
+    assert np.isfinite(results[2].zmp).all()
+    messages = [m for _, m in results[3].diagnostics]
+    assert 'time jumped backwards: filters reset' in messages
+    assert np.isnan(results[3].zmp).all()  # accelerations unknown again after the reset
+    assert np.isfinite(results[4].zmp).all()
+    assert monitor.time_jumps == 1

@@ -9,12 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip('mujoco')
 
 from helpers import PARAMS
 from stability_monitor.analyze import analyze
 from stability_monitor.core import load_params
+from stability_monitor.core.params import params_from_flat, ros_parameters
 from stability_monitor.sim.humanoid import HumanoidSim
 from stability_monitor.sim.record import Recording, record
 from stability_monitor.sim.scenario import Scenario
@@ -27,6 +29,7 @@ SENSORS = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_li
 class Run:
     recording: Recording
     rows: list[dict[str, str]]
+    bag: Path
 
     def col(self, name: str) -> np.ndarray:
         return np.array([float(r[name]) if r[name] else np.nan for r in self.rows])
@@ -56,7 +59,7 @@ def _run(tmp_path_factory: pytest.TempPathFactory, scenario: str, storage: str) 
         rows = list(csv.DictReader(stream))
     stamps = [round(float(r['t']) * 1e9) for r in rows]
     assert np.abs(np.array(stamps) - recording.stamps_ns).max() < 1_000  # same instants
-    return Run(recording, rows)
+    return Run(recording, rows, folder / 'bag')
 
 
 @pytest.fixture(scope='module')
@@ -131,6 +134,29 @@ def test_push_shows_as_model_minus_measured_moment(push: Run) -> None:
     before = np.nanmedian(gap[(phases == 'standing') & push.feet_only])
     assert during > 10 * before
     assert during > 5.0  # 180 N at ~0.3 m from the CoM
+
+
+def test_stance_foot_base_without_odometry(tip: Run, tmp_path: Path) -> None:
+    """base.source: stance_foot ignores the odometry: the stance sole is assumed flat and
+    fixed (the simulator starts with the left sole at the world origin, yaw zero)."""
+    flat = ros_parameters(yaml.safe_load(PARAMS.read_text()))
+    flat['base.source'] = 'stance_foot'
+    flat['robot_description_file'] = str(load_params(PARAMS).robot_description_file)
+    summary = analyze(tip.bag, params_from_flat(flat), out_dir=tmp_path, write_bag=False,
+                      write_plot=False)
+    with summary.csv.open() as stream:
+        stance = Run(tip.recording, list(csv.DictReader(stream)), tip.bag)
+    phases = np.array(tip.recording.phases)
+    before_tip = np.isin(phases, ['standing', 'swaying', 'shifting weight', 'single support'])
+    com = _errors(stance.vec('com'), tip.recording.truth['com'], before_tip)
+    cop = _errors(stance.xy('cop'), tip.recording.truth['cop'], before_tip)
+    zmp = _errors(stance.xy('zmp'), tip.recording.truth['cop'],
+                  np.isin(phases, ['standing', 'swaying']))
+    print(f'stance_foot base: CoM max {com.max() * 1e3:.2f} mm, CoP max {cop.max() * 1e3:.2f} '
+          f'mm, ZMP RMS (double support) {np.sqrt(np.mean(zmp**2)) * 1e3:.2f} mm')
+    assert com.max() < 5e-3
+    assert cop.max() < 1e-3
+    assert np.sqrt(np.mean(zmp**2)) < 0.01
 
 
 def test_fri_leaves_the_sole_when_the_foot_starts_to_rotate(tip: Run) -> None:
