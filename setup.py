@@ -55,6 +55,7 @@ setup(
     entry_points={
         'console_scripts': [
             'stability-monitor = stability_monitor.cli:main',
+            'stability_monitor_node = stability_monitor.ros.node:main',
         ],
     },
 )

@@ -32,7 +32,7 @@ from .core.monitor import summarize
 from .io.bag import InputBag, McapWriter
 from .io.cdr import StampedEncoder
 from .io.table import ResultTable
-from .outputs import POLYGON, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points
+from .outputs import POLYGON, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
 
 NODE_NAMESPACE = '/stability_monitor'
 
@@ -85,9 +85,10 @@ def write_outputs(writer: McapWriter, criteria: Criteria, log_times: list[int],
     h = params.ground_height
     stamps = criteria.stamp_ns.tolist()
     times = np.asarray(log_times, dtype=np.int64)
-    for topic in TRIPLE_TOPICS:
-        values = topic.values(criteria, h)
-        defined = np.isfinite(values).all(axis=1)
+    every = triple_values(criteria, h)
+    for k, topic in enumerate(TRIPLE_TOPICS):
+        values = every[:, k]
+        defined = ~np.isnan(values).any(axis=1)
         data = encoder.triples(criteria.stamp_ns[defined], values[defined])
         writer.write_many(f'{NODE_NAMESPACE}/{topic.name}', topic.msgtype,
                           times[defined].tolist(), data)

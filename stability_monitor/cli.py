@@ -75,6 +75,25 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _play(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from .ros.play import play
+
+    rclpy.init(args=args.ros_args)
+    try:
+        count = play(args.bag, rate=args.rate, clock=args.clock, wait_for=args.wait_for,
+                     wait_timeout=args.wait_timeout)
+        if not args.quiet:
+            print(f'published {count} messages from {args.bag}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -96,6 +115,26 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('-q', '--quiet', action='store_true', help='print errors only')
     analyze.set_defaults(run=_analyze)
 
+    run = sub.add_parser(
+        'run', help='run the live node (same as stability_monitor_node)',
+        description='Run the stability monitor node; arguments after "run" go to ROS, e.g. '
+                    '--ros-args --params-file config/sm_humanoid.yaml')
+    run.set_defaults(run=None)
+
+    play = sub.add_parser(
+        'play', help="replay a bag's messages with their recorded timing",
+        description="Publish a bag's messages on their topics with the recorded timing, for "
+                    'machines without ros2 bag.')
+    play.add_argument('bag', type=Path, help='rosbag2 directory (MCAP or SQLite3)')
+    play.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1.0)')
+    play.add_argument('--clock', action='store_true', help='also publish /clock')
+    play.add_argument('--wait-for', metavar='TOPIC',
+                      help='wait until TOPIC has a subscriber before starting')
+    play.add_argument('--wait-timeout', type=float, default=10.0,
+                      help='seconds to wait for --wait-for (default 10)')
+    play.add_argument('-q', '--quiet', action='store_true', help='print errors only')
+    play.set_defaults(run=_play)
+
     demo = sub.add_parser(
         'demo', help='simulate the project humanoid and analyse the run',
         description='Run a scripted scenario of the project humanoid in MuJoCo (needs the '
@@ -113,8 +152,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``stability-monitor`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['run'] and not set(argv[1:2]) & {'-h', '--help'}:
+        from .ros.node import main as node_main
+        return node_main(['stability_monitor', *argv[1:]])
+    ros_args: list[str] = []
+    if '--ros-args' in argv:
+        index = argv.index('--ros-args')
+        argv, ros_args = argv[:index], argv[index:]
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.ros_args = ['stability-monitor', *ros_args]
     try:
         return int(args.run(args))
     except StabilityMonitorError as err:

@@ -1,13 +1,13 @@
 """The output topics, and what each carries, for the node and for ``analyze``'s bag.
 
-One table maps :class:`~stability_monitor.core.criteria.Criteria` (a batch of instants) to
-per-topic arrays, so the live node (batches of one) and the offline bag publish the same
-values. Names are relative to the node's private namespace (``~/com`` is ``com`` here).
+:func:`triple_values` maps :class:`~stability_monitor.core.criteria.Criteria` (a batch of
+instants) to every triple topic's values at once, so the live node (small batches) and the
+offline bag (large batches) publish the same numbers. Names are relative to the node's
+private namespace (``~/com`` is ``com`` here).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,56 +30,57 @@ class OutputTopic:
     Attributes:
         name: Topic name relative to the node namespace.
         msgtype: ROS message type.
-        values: ``values(criteria, ground_height)`` -> (n, 3); a row with NaN is undefined
-            at that instant and is not published.
     """
 
     name: str
     msgtype: str
-    values: Callable[[Criteria, float], np.ndarray]
 
 
-def _ground(name: str) -> Callable[[Criteria, float], np.ndarray]:
-    def values(criteria: Criteria, ground_height: float) -> np.ndarray:
-        xy = getattr(criteria, name)
-        return np.column_stack([xy, np.full(len(xy), ground_height)])
-    return values
-
-
-def _vector(name: str) -> Callable[[Criteria, float], np.ndarray]:
-    def values(criteria: Criteria, ground_height: float) -> np.ndarray:
-        del ground_height
-        return np.asarray(getattr(criteria, name), dtype=float)
-    return values
-
-
-def _margin(point: str) -> Callable[[Criteria, float], np.ndarray]:
-    k = MARGIN_POINTS.index(point)
-
-    def values(criteria: Criteria, ground_height: float) -> np.ndarray:
-        del ground_height
-        return np.column_stack([criteria.margin_vectors[:, k], criteria.margins[:, k]])
-    return values
-
-
+#: Triple topics, in the order of the second axis of :func:`triple_values`.
 TRIPLE_TOPICS: tuple[OutputTopic, ...] = (
-    OutputTopic('com', POINT, _vector('com')),
-    OutputTopic('gcom', POINT, _ground('gcom')),
-    OutputTopic('cop', POINT, _ground('cop')),
-    OutputTopic('zmp', POINT, _ground('zmp')),
-    OutputTopic('fri', POINT, _ground('fri')),
-    OutputTopic('zram', POINT, _ground('zram')),
-    OutputTopic('capture_point', POINT, _ground('capture_point')),
-    OutputTopic('angular_momentum', VECTOR, _vector('hg')),
-    OutputTopic('angular_momentum_rate', VECTOR, _vector('hgdot')),
-    OutputTopic('angular_momentum_rate/measured', VECTOR, _vector('hgdot_measured')),
-    *(OutputTopic(f'{topic}/margin', VECTOR, _margin(point))
-      for point, topic in MARGIN_TOPICS.items()),
-    OutputTopic('recovery/step', VECTOR, _vector('step')),
-    OutputTopic('recovery/com_shift', VECTOR, _vector('com_shift')),
-    OutputTopic('recovery/com_acceleration', VECTOR, _vector('com_acceleration_change')),
+    OutputTopic('com', POINT),
+    OutputTopic('gcom', POINT),
+    OutputTopic('cop', POINT),
+    OutputTopic('zmp', POINT),
+    OutputTopic('fri', POINT),
+    OutputTopic('zram', POINT),
+    OutputTopic('capture_point', POINT),
+    OutputTopic('angular_momentum', VECTOR),
+    OutputTopic('angular_momentum_rate', VECTOR),
+    OutputTopic('angular_momentum_rate/measured', VECTOR),
+    *(OutputTopic(f'{topic}/margin', VECTOR) for topic in MARGIN_TOPICS.values()),
+    OutputTopic('recovery/step', VECTOR),
+    OutputTopic('recovery/com_shift', VECTOR),
+    OutputTopic('recovery/com_acceleration', VECTOR),
 )
 POLYGON_TOPIC = 'support_polygon'
+
+
+def triple_values(criteria: Criteria, ground_height: float) -> np.ndarray:
+    """Every triple topic's values: (n, len(TRIPLE_TOPICS), 3); a row holding NaN is
+    undefined at that instant and is not published.
+
+    Points lie on the ground (z = ``ground_height``), except the CoM; margins carry the
+    vector to the nearest boundary point in x, y and the signed distance in z.
+    """
+    n = len(criteria)
+    out = np.empty((n, len(TRIPLE_TOPICS), 3))
+    out[:, 0] = criteria.com
+    for k, points in enumerate((criteria.gcom, criteria.cop, criteria.zmp, criteria.fri,
+                                criteria.zram, criteria.capture_point), start=1):
+        out[:, k, :2] = points
+    out[:, 1:7, 2] = ground_height
+    out[:, 7] = criteria.hg
+    out[:, 8] = criteria.hgdot
+    out[:, 9] = criteria.hgdot_measured
+    margins = 10 + np.arange(len(MARGIN_TOPICS))
+    order = [MARGIN_POINTS.index(p) for p in MARGIN_TOPICS]
+    out[:, margins, :2] = criteria.margin_vectors[:, order]
+    out[:, margins, 2] = criteria.margins[:, order]
+    out[:, 16] = criteria.step
+    out[:, 17] = criteria.com_shift
+    out[:, 18] = criteria.com_acceleration_change
+    return out
 
 
 def polygon_points(criteria: Criteria, i: int, ground_height: float) -> np.ndarray | None:

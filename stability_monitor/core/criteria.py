@@ -144,8 +144,9 @@ def ground_points(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
     ``dz = h - c_z``; NaN where ``|f_z|`` is below :data:`MIN_NORMAL_FORCE`.
     """
     fz = force[..., 2]
-    ok = np.abs(fz) > MIN_NORMAL_FORCE
-    inverse = np.where(ok, 1.0 / np.where(ok, fz, 1.0), np.nan)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        inverse = 1.0 / fz
+    inverse[~(np.abs(fz) > MIN_NORMAL_FORCE)] = np.nan
     dz = ground_height - about[..., 2]
     out = np.empty((*force.shape[:-1], 2))
     out[..., 0] = about[..., 0] + (dz * force[..., 0] - moment[..., 1]) * inverse
@@ -195,27 +196,31 @@ def signed_margins_batch(points: np.ndarray, polygon: np.ndarray, counts: np.nda
     n, k = points.shape[:2]
     if polygon.shape[1] < 2:
         return np.full((n, k), np.nan), np.full((n, k, 2), np.nan)
-    start = polygon[:, :-1]  # (n, H, 2)
-    edge = polygon[:, 1:] - start
-    ex, ey = edge[..., 0][:, None, :], edge[..., 1][:, None, :]  # (n, 1, H)
+    start = polygon[:, None, :-1]  # (n, 1, H, 2)
+    edge = polygon[:, None, 1:] - start
+    ex, ey = edge[..., 0], edge[..., 1]  # (n, 1, H)
     length2 = ex * ex + ey * ey
-    inverse = np.where(length2 > 0.0, 1.0 / np.where(length2 > 0.0, length2, 1.0), 0.0)
-    px, py = points[..., 0][..., None], points[..., 1][..., None]  # (n, K, 1)
-    rx = px - start[..., 0][:, None, :]
-    ry = py - start[..., 1][:, None, :]
-    t = np.minimum(np.maximum((rx * ex + ry * ey) * inverse, 0.0), 1.0)
-    dx = t * ex - rx
-    dy = t * ey - ry
-    dist2 = dx * dx + dy * dy  # (n, K, H)
-    dist2 = np.where(np.isnan(dist2), np.inf, dist2)
-    best = np.argmin(dist2, axis=-1)[..., None]
-    to_boundary = np.concatenate([np.take_along_axis(dx, best, -1),
-                                  np.take_along_axis(dy, best, -1)], axis=-1)
-    distance = np.sqrt(np.take_along_axis(dist2, best, -1)[..., 0])
+    with np.errstate(divide='ignore', invalid='ignore'):
+        inverse = 1.0 / length2
+    inverse[~(length2 > 0.0)] = 0.0
+    rel = points[:, :, None, :] - start  # (n, K, H, 2)
+    rx, ry = rel[..., 0], rel[..., 1]
+    t = (rx * ex + ry * ey) * inverse
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, 1.0, out=t)
+    offset = edge * t[..., None] - rel  # from the point to the nearest point of each edge
+    dist2 = (offset * offset).sum(axis=-1)  # (n, K, H)
+    dist2[np.isnan(dist2)] = np.inf
+    best = dist2.argmin(axis=-1)  # (n, K)
+    flat = best + dist2.shape[-1] * np.arange(n * k).reshape(n, k)
+    to_boundary = offset.reshape(-1, 2)[flat.ravel()].reshape(n, k, 2)
+    distance = np.sqrt(dist2.ravel()[flat.ravel()]).reshape(n, k)
     side = ex * ry - ey * rx
-    inside = (np.where(np.isnan(side), 0.0, side) >= 0.0).all(axis=-1) & (counts >= 3)[:, None]
+    inside = ~(side < 0.0).any(axis=-1)
+    inside &= (counts >= 3)[:, None]
     margin = np.where(inside, distance, -distance)
-    undefined = np.isnan(points).any(axis=-1) | (counts == 0)[:, None]
+    undefined = np.isnan(points).any(axis=-1)
+    undefined |= (counts == 0)[:, None]
     margin[undefined] = np.nan
     to_boundary[undefined] = np.nan
     return margin, to_boundary
@@ -223,10 +228,11 @@ def signed_margins_batch(points: np.ndarray, polygon: np.ndarray, counts: np.nda
 
 def _solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Row-wise minimum-norm ``x`` with ``x × b = c`` and the residual ``|b·c| / |b|``."""
-    b2 = _dot(b, b)
-    ok = b2 > 1e-18
-    inverse = np.where(ok, 1.0 / np.where(ok, b2, 1.0), np.nan)
-    return _cross(b, c) * inverse[:, None], np.abs(_dot(b, c)) * np.sqrt(inverse)
+    b2 = (b * b).sum(axis=-1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        inverse = 1.0 / b2
+    inverse[~(b2 > 1e-18)] = np.nan
+    return _cross(b, c) * inverse[..., None], np.abs((b * c).sum(axis=-1)) * np.sqrt(inverse)
 
 
 def _step(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarray, counts: np.ndarray,
@@ -278,33 +284,43 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
     origin = batch.origin[:n]
     weight = np.array([0.0, 0.0, mass * gravity])
 
-    # Model: R = m a_G - m g_vec, moment Hdot_G about G.
-    dhg = batch.dhg[:n]
-    model_reaction = dhg[:, :3] + weight
-    hgdot = dhg[:, 3:]
-    zmp = ground_points(model_reaction, hgdot, com, h)
-    zram_model = ground_points(model_reaction, np.zeros((n, 3)), com, h)
-    fri_wrench = batch.fri_wrench[:n]
-    fri = ground_points(fri_wrench[:, :3], fri_wrench[:, 3:6], fri_wrench[:, 6:], h)
-
-    # Measured wrenches: moments about G (ZRAM paper Eq. 5), support reaction, CoPs.
-    measured = np.isfinite(force).all(axis=-1)  # (n, C)
+    # Measured wrenches: moments about G (ZRAM paper Eq. 5) and the support reaction.
+    measured = ~np.isnan(force).any(axis=-1)  # (n, C)
     all_measured = measured.all(axis=1)
     moment_at_com = torque + _cross(origin - com[:, None, :], force)
     zeroed_force = np.where(measured[..., None], force, 0.0)
     zeroed_moment = np.where(measured[..., None], moment_at_com, 0.0)
     support_rows = active & support[None, :]
-    support_force = (zeroed_force * support[None, :, None]).sum(axis=1)
-    support_moment = (zeroed_moment * support[None, :, None]).sum(axis=1)
+    support_force = zeroed_force[:, support].sum(axis=1)
+    support_moment = zeroed_moment[:, support].sum(axis=1)
     total_force = zeroed_force.sum(axis=1)
-    hgdot_measured = np.where(all_measured[:, None], zeroed_moment.sum(axis=1), np.nan)
+    hgdot_measured = zeroed_moment.sum(axis=1)
+    hgdot_measured[~all_measured] = np.nan
     any_support = support_rows.any(axis=1)
     valid = all_measured & any_support
-    cop = np.where(valid[:, None], ground_points(support_force, support_moment, com, h), np.nan)
-    zram = np.where(valid[:, None], ground_points(support_force, np.zeros((n, 3)), com, h),
-                    np.nan)
-    cop_per_contact = np.where((support_rows & measured)[..., None],
-                               ground_points(force, torque, origin, h), np.nan)
+
+    # Every ground point in one go: model ZMP and ZRAM (R = m a_G - m g_vec, moment
+    # Hdot_G about G), FRI (the stance-fixed reconstruction), measured CoP and ZRAM, and
+    # each contact's own CoP.
+    dhg = batch.dhg[:n]
+    model_reaction = dhg[:, :3] + weight
+    hgdot = dhg[:, 3:]
+    fri_wrench = batch.fri_wrench[:n]
+    zero = np.zeros((n, 3))
+    c = force.shape[1]
+    forces = np.concatenate([np.stack([model_reaction, model_reaction, fri_wrench[:, :3],
+                                       support_force, support_force], axis=1), force], axis=1)
+    moments = np.concatenate([np.stack([hgdot, zero, fri_wrench[:, 3:6], support_moment,
+                                        zero], axis=1), torque], axis=1)
+    abouts = np.concatenate([np.stack([com, com, fri_wrench[:, 6:], com, com], axis=1),
+                             origin], axis=1)
+    grounds = ground_points(forces, moments, abouts, h)  # (n, 5 + C, 2)
+    zmp, zram_model, fri = grounds[:, 0], grounds[:, 1], grounds[:, 2]
+    cop, zram = grounds[:, 3], grounds[:, 4]
+    cop[~valid] = np.nan
+    zram[~valid] = np.nan
+    cop_per_contact = grounds[:, 5:5 + c]
+    cop_per_contact[~(support_rows & measured)] = np.nan
 
     gcom = com[:, :2].copy()
     height = com[:, 2] - h
@@ -316,19 +332,23 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
     margins, vectors = signed_margins_batch(points, polygon, counts)
 
     # Recovery strategies from the measured wrenches, with P the measured CoP.
-    cop3 = np.column_stack([cop, np.full(n, h)])
+    cop3 = np.empty((n, 3))
+    cop3[:, :2] = cop
+    cop3[:, 2] = h
     com_to_cop = cop3 - com
     sigma = hgdot_measured - _cross(com_to_cop, support_force)
     step = _step(zram, margins[:, 3], polygon, counts, com, support_force, sigma, h)
     step[~valid] = np.nan
-    shift, shift_residual = _solve_cross(np.where(valid[:, None], total_force, np.nan),
-                                         hgdot_measured)
-    change, change_residual = _solve_cross(com_to_cop, hgdot_measured)
+    total_force[~valid] = np.nan
+    solutions, residuals = _solve_cross(np.stack([total_force, com_to_cop], axis=1),
+                                        hgdot_measured[:, None, :])
+    shift, shift_residual = solutions[:, 0], residuals[:, 0]
+    change, change_residual = solutions[:, 1], residuals[:, 1]
 
     flags = batch.flags[:n].copy()
-    flags |= np.where(any_support, 0, NO_SUPPORT)
-    for name, bit in OUTSIDE.items():
-        flags |= np.where(margins[:, MARGIN_POINTS.index(name)] < 0.0, bit, 0)
+    flags[~any_support] |= NO_SUPPORT
+    outside = margins[:, [MARGIN_POINTS.index(name) for name in OUTSIDE]] < 0.0
+    flags |= (outside * np.array(list(OUTSIDE.values()))).sum(axis=1)
     return Criteria(
         stamp_ns=batch.stamp_ns[:n].copy(), flags=flags, active=active.copy(),
         wrench_state=batch.wrench_state[:n].copy(), com=com.copy(),

@@ -278,10 +278,18 @@ class StabilityMonitor:
         Raises:
             InputError: the sample cannot be used (see :meth:`measure`).
         """
+        return self.result(self.finish(self.measure_one(sample)), 0)
+
+    def measure_one(self, sample: Sample) -> MeasuredBatch:
+        """:meth:`measure` one sample into the monitor's own one-row batch (reused).
+
+        Raises:
+            InputError: the sample cannot be used (see :meth:`measure`).
+        """
         batch = self._single
         batch.clear()
         self.measure(sample, batch)
-        return self.result(self.finish(batch), 0)
+        return batch
 
     def finish(self, batch: MeasuredBatch) -> Criteria:
         """Every criterion for the rows of ``batch``."""

@@ -143,6 +143,32 @@ _CONTACT_KEYS: dict[str, type] = {
 }
 
 
+#: Description of every parameter (ROS parameter descriptors, docs); ``<c>`` is a contact.
+DESCRIPTIONS: dict[str, str] = {
+    'robot_description_file': 'URDF file (${VAR} expanded); empty: use the robot_description '
+                              'topic',
+    'world_frame': 'frame_id of every output',
+    'gravity': 'gravity magnitude along -z of the world [m/s^2]',
+    'ground_height': 'height of the ground plane in the world [m]',
+    'base.source': 'odometry | stance_foot (stance sole assumed flat and fixed)',
+    'base.odometry_topic': 'nav_msgs/Odometry of base.frame',
+    'base.frame': 'URDF link whose pose the odometry reports (rigid on the root link)',
+    'contacts': 'contact names; each has <name>.frame, .wrench_topic, .sole_vertices, ...',
+    'wrench_timeout': 'a wrench older than this counts as missing [s]',
+    'odometry_timeout': 'odometry older than this counts as missing [s]',
+    'joint_states_topic': 'sensor_msgs/JointState input',
+    'velocity_source': 'auto | message | differentiate (joint velocities)',
+    'acceleration_cutoff': 'low-pass cut-off of differentiated velocities [Hz]',
+    'contact_release_ratio': 'a contact is released below this fraction of its threshold',
+    'publish_every': 'publish one result out of this many samples',
+    '<c>.frame': 'URDF frame on the contact surface, z along its normal',
+    '<c>.wrench_topic': 'geometry_msgs/WrenchStamped the environment exerts on the robot',
+    '<c>.sole_vertices': 'sole polygon x1, y1, x2, y2, ... in <c>.frame [m], convex',
+    '<c>.contact_force_threshold': 'normal force above which the contact is active [N]',
+    '<c>.support': 'true: counts in the support polygon; false: a hand or tool contact',
+}
+
+
 def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     """Flatten nested mappings to dotted keys, as ROS 2 does with parameter files."""
     flat: dict[str, Any] = {}
@@ -153,6 +179,37 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
         else:
             flat[name] = value
     return flat
+
+
+def as_flat(params: Params) -> dict[str, Any]:
+    """The flat (ROS parameter) form of validated parameters, with canonical types."""
+    flat: dict[str, Any] = {
+        'robot_description_file': params.robot_description_file,
+        'world_frame': params.world_frame, 'gravity': params.gravity,
+        'ground_height': params.ground_height, 'base.source': params.base.source,
+        'base.odometry_topic': params.base.odometry_topic, 'base.frame': params.base.frame,
+        'contacts': [c.name for c in params.contacts],
+        'wrench_timeout': params.wrench_timeout, 'odometry_timeout': params.odometry_timeout,
+        'joint_states_topic': params.joint_states_topic,
+        'velocity_source': params.velocity_source,
+        'acceleration_cutoff': params.acceleration_cutoff,
+        'contact_release_ratio': params.contact_release_ratio,
+        'publish_every': params.publish_every,
+    }
+    for c in params.contacts:
+        flat[f'{c.name}.frame'] = c.frame
+        flat[f'{c.name}.wrench_topic'] = c.wrench_topic
+        flat[f'{c.name}.sole_vertices'] = [v for xy in c.sole_vertices for v in xy]
+        flat[f'{c.name}.contact_force_threshold'] = c.contact_force_threshold
+        flat[f'{c.name}.support'] = c.support
+    return flat
+
+
+def description(key: str) -> str:
+    """Description of a flat parameter name."""
+    if key in DESCRIPTIONS:
+        return DESCRIPTIONS[key]
+    return DESCRIPTIONS.get('<c>.' + key.split('.', 1)[-1], '')
 
 
 def _typed(key: str, value: Any, kind: type) -> Any:

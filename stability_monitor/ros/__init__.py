@@ -1,0 +1,1 @@
+"""The rclpy shells: the live node and bag replay (need the ros extra)."""

@@ -1,0 +1,382 @@
+"""``stability_monitor_node``: the live monitor, a thin rclpy shell around the core.
+
+Inputs arrive as serialized messages (``raw=True``) and are decoded by the same CDR
+decoders as ``analyze``; :class:`~stability_monitor.core.InputAligner` pairs them exactly
+as ``analyze`` does, and :meth:`StabilityMonitor.update` computes the result. Outputs are
+encoded straight to CDR and published as bytes.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import sys
+import time
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import (
+    Point,
+    PointStamped,
+    PolygonStamped,
+    Vector3Stamped,
+    WrenchStamped,
+)
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rcl_interfaces.msg import ParameterDescriptor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core import (
+    InputAligner,
+    InputError,
+    RobotModel,
+    StabilityMonitor,
+    StabilityMonitorError,
+)
+from ..core.criteria import Criteria, MeasuredBatch
+from ..core.monitor import ERROR, OK, WARN, describe
+from ..core.params import NODE_NAME, Params, as_flat, description, params_from_flat, resolve_path
+from ..io.cdr import (
+    CdrError,
+    JointStateDecoder,
+    StampedEncoder,
+    decode_odometry,
+    decode_wrench_stamped,
+)
+from ..outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
+
+#: rclpy's own parameters, not ours.
+_ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Most joint-state samples whose criteria are computed together when the node is behind.
+MAX_BATCH = 32
+
+_COLOURS = {'cop': (0.12, 0.47, 0.71), 'zmp': (1.0, 0.5, 0.05), 'fri': (0.84, 0.15, 0.16),
+            'zram': (0.17, 0.63, 0.17), 'capture_point': (0.58, 0.4, 0.74),
+            'gcom': (0.5, 0.5, 0.5)}
+
+
+def _plain(value: Any) -> Any:
+    """Parameter values as plain Python (rclpy gives array.array for numeric arrays)."""
+    if isinstance(value, array.array):
+        return list(value)
+    return value
+
+
+class StabilityMonitorNode(Node):
+    """The monitor as a ROS 2 node (node name ``stability_monitor``).
+
+    Raises:
+        StabilityMonitorError: bad parameters or URDF (the message names the key).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        overrides = {name: _plain(p.value) for name, p in self._parameter_overrides.items()
+                     if name not in _ROS_PARAMETERS and not name.startswith('qos_overrides.')}
+        self.params: Params = params_from_flat(overrides)
+        for name, value in as_flat(self.params).items():
+            descriptor = ParameterDescriptor(description=description(name), read_only=True)
+            self.declare_parameter(name, value, descriptor, ignore_override=True)
+        markers_rate = float(self.declare_parameter(
+            'markers_rate', 20.0, ParameterDescriptor(
+                description='rate of ~/markers [Hz] (0: off)', read_only=True)).value)
+        self.markers_period_ns = round(1e9 / markers_rate) if markers_rate > 0 else 0
+        self.aligner = InputAligner(self.params)
+        self.monitor: StabilityMonitor | None = None
+        self._decode_joints = JointStateDecoder()
+        self._encoder = StampedEncoder(self.params.world_frame)
+        self._count = 0
+        self._processed = 0
+        self._batch: MeasuredBatch | None = None
+        self.activity = False
+        self._errors: dict[str, int] = {}
+        self._status: tuple[int, str] = (WARN, 'waiting for the robot description')
+        self._last_markers = 0
+        self._last_log: dict[str, float] = {}
+        params = self.params
+
+        self._outputs = [(t, self.create_publisher(
+            PointStamped if t.msgtype == POINT else Vector3Stamped, f'~/{t.name}', OUTPUT_QOS))
+            for t in TRIPLE_TOPICS]
+        self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
+                                                  OUTPUT_QOS)
+        self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+        self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
+                                 SENSOR_QOS, raw=True)
+        if params.base.source == 'odometry':
+            self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
+                                     SENSOR_QOS, raw=True)
+        for contact in params.contacts:
+            self.create_subscription(
+                WrenchStamped, contact.wrench_topic,
+                lambda raw, name=contact.name: self._on_wrench(name, raw), SENSOR_QOS,
+                raw=True)
+        if params.robot_description_file:
+            self._start(RobotModel(self._urdf_path(params.robot_description_file)))
+        else:
+            self.create_subscription(String, 'robot_description', self._on_description,
+                                     DESCRIPTION_QOS)
+            self.get_logger().info('waiting for the URDF on robot_description')
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    # ------------------------------------------------------------------ set-up
+    @staticmethod
+    def _urdf_path(value: str) -> Path:
+        """A relative path is tried against the working folder, then the package config."""
+        path = resolve_path(value)
+        if path.is_absolute() or path.exists():
+            return path
+        from ..resources import share_path
+        return resolve_path(value, relative_to=share_path('config'))
+
+    def _start(self, robot: RobotModel) -> None:
+        self.monitor = StabilityMonitor(robot, self.params)
+        self._batch = self.monitor.new_batch(MAX_BATCH)
+        self._status = (OK, 'running')
+        self.get_logger().info(
+            f'monitoring {len(robot.joint_names)} joints, {robot.mass:.1f} kg, contacts '
+            f'{", ".join(self.monitor.contact_names)}')
+
+    def _on_description(self, msg: String) -> None:
+        try:
+            self._start(RobotModel(msg.data))
+        except StabilityMonitorError as err:
+            self._status = (ERROR, f'robot_description rejected: {err}')
+            self.get_logger().error(self._status[1])
+
+    # ------------------------------------------------------------------ inputs
+    def _throttled(self, key: str, text: str, period: float = 2.0) -> None:
+        now = time.monotonic()
+        if now - self._last_log.get(key, -math.inf) >= period:
+            self._last_log[key] = now
+            self.get_logger().warning(text)
+
+    def _problem(self, text: str) -> None:
+        self._errors[text] = self._errors.get(text, 0) + 1
+        self._throttled(text, text)
+
+    def _on_odometry(self, raw: bytes) -> None:
+        self.activity = True
+        try:
+            self.aligner.add_odometry(decode_odometry(raw)[0])
+        except CdrError as err:
+            self._problem(f'odometry message dropped: {err}')
+
+    def _on_wrench(self, contact: str, raw: bytes) -> None:
+        self.activity = True
+        try:
+            self.aligner.add_wrench(contact, decode_wrench_stamped(raw))
+        except CdrError as err:
+            self._problem(f'{contact} wrench message dropped: {err}')
+
+    def _on_joints(self, raw: bytes) -> None:
+        monitor = self.monitor
+        self.activity = True
+        if monitor is None or self._batch is None:
+            return
+        try:
+            joints = self._decode_joints(raw)
+        except CdrError as err:
+            self._problem(f'joint_states message dropped: {err}')
+            return
+        try:
+            monitor.measure(self.aligner.sample(joints), self._batch)
+        except InputError as err:
+            self._problem(f'sample skipped: {err}')
+            self._set_status((ERROR, str(err)))
+            return
+        self._count += 1
+        if self._batch.size == self._batch.capacity:
+            self.flush()
+
+    @property
+    def pending(self) -> int:
+        """Samples measured but not yet published."""
+        return 0 if self._batch is None else self._batch.size
+
+    def flush(self) -> None:
+        """Compute the criteria of the pending samples together and publish them."""
+        monitor, batch = self.monitor, self._batch
+        if monitor is None or batch is None or batch.size == 0:
+            return
+        criteria = monitor.finish(batch)
+        first = self._count - batch.size
+        keep = [i for i in range(batch.size) if (first + i) % self.params.publish_every == 0]
+        batch.clear()
+        if keep:
+            self._publish(criteria, keep)
+            self._processed += len(keep)
+            diagnostics = describe(criteria, keep[-1], monitor.contact_names)
+            level = max((lvl for lvl, _ in diagnostics), default=OK)
+            self._set_status((level, '; '.join(m for _, m in diagnostics) or 'running'))
+
+    # ------------------------------------------------------------------ outputs
+    def _publish(self, criteria: Criteria, rows: list[int]) -> None:
+        h = self.params.ground_height
+        values = triple_values(criteria, h)[rows]  # (r, topics, 3)
+        defined = ~np.isnan(values).any(axis=2)
+        stamps = criteria.stamp_ns[rows]
+        data = self._encoder.triples(np.repeat(stamps, values.shape[1]),
+                                     values.reshape(-1, 3))
+        publishers = self._outputs
+        for r, row in enumerate(rows):
+            base = r * len(publishers)
+            for k, ok in enumerate(defined[r].tolist()):
+                if ok:
+                    publishers[k][1].publish(data[base + k])
+            stamp = int(stamps[r])
+            points = polygon_points(criteria, row, h)
+            if points is not None:
+                self._polygon_pub.publish(self._encoder.polygon(stamp, points))
+            if self.markers_period_ns and stamp - self._last_markers >= self.markers_period_ns:
+                self._last_markers = stamp
+                self._markers_pub.publish(self._markers(criteria, row, points))
+
+    def _markers(self, criteria: Criteria, row: int, polygon: np.ndarray | None
+                 ) -> MarkerArray:
+        markers = MarkerArray()
+        stamp = self._encoder_stamp(int(criteria.stamp_ns[row]))
+        for k, (name, colour) in enumerate(_COLOURS.items()):
+            marker = Marker()
+            marker.header.frame_id = self.params.world_frame
+            marker.header.stamp = stamp
+            marker.ns = 'stability_points'
+            marker.id = k
+            marker.type = Marker.SPHERE
+            xy = getattr(criteria, name)[row]
+            if not np.isfinite(xy).all():
+                marker.action = Marker.DELETE
+            else:
+                marker.pose.position.x, marker.pose.position.y = float(xy[0]), float(xy[1])
+                marker.pose.position.z = self.params.ground_height
+                marker.pose.orientation.w = 1.0
+                marker.scale.x = marker.scale.y = marker.scale.z = 0.03
+                marker.color = ColorRGBA(r=colour[0], g=colour[1], b=colour[2], a=1.0)
+            markers.markers.append(marker)
+        outline = Marker()
+        outline.header.frame_id = self.params.world_frame
+        outline.header.stamp = stamp
+        outline.ns = 'support_polygon'
+        outline.type = Marker.LINE_STRIP
+        outline.scale.x = 0.005
+        outline.pose.orientation.w = 1.0
+        outline.color = ColorRGBA(r=0.2, g=0.2, b=0.2, a=1.0)
+        if polygon is None:
+            outline.action = Marker.DELETE
+        else:
+            outline.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+                              for p in [*polygon, polygon[0]]]
+        markers.markers.append(outline)
+        return markers
+
+    @staticmethod
+    def _encoder_stamp(stamp_ns: int) -> Time:
+        return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+
+    def _set_status(self, status: tuple[int, str]) -> None:
+        changed = status[0] != self._status[0]
+        self._status = status
+        if changed:
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        level, message = self._status
+        status = DiagnosticStatus(
+            level=bytes([level]), name=f'{self.get_name()}: stability',
+            message=message[:500], hardware_id=self.get_name())
+        status.values = [
+            KeyValue(key='samples_processed', value=str(self._processed)),
+            KeyValue(key='samples_received', value=str(self._count)),
+            *(KeyValue(key=f'problem: {k}', value=str(v))
+              for k, v in sorted(self._errors.items(), key=lambda kv: -kv[1])[:10]),
+        ]
+        array_msg = DiagnosticArray(status=[status])
+        array_msg.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array_msg)
+
+
+def spin(node: StabilityMonitorNode) -> None:
+    """Spin with the events executor until the context shuts down, batching when behind.
+
+    A ``spin_once`` loop (``EventsExecutor.spin()`` is broken in rclpy 7.1.6). Each joint
+    state is measured on arrival; the criteria of the measured samples are computed and
+    published as soon as no input is waiting, so a node that keeps up publishes every
+    sample alone, and one that falls behind catches up by computing several together
+    (up to :data:`MAX_BATCH`; the results do not depend on the grouping).
+    """
+    from rclpy.experimental import EventsExecutor
+
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    failures = 0
+    try:
+        while node.context.ok():
+            node.activity = False
+            try:
+                executor.spin_once(timeout_sec=0.0 if node.pending else 0.2)
+                if node.pending and not node.activity:
+                    node.flush()
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception:  # a bug must not stop the monitor: report it and go on
+                failures += 1
+                if failures <= 3 or failures % 1000 == 0:
+                    node.get_logger().error(f'internal error #{failures}:\n'
+                                            f'{traceback.format_exc()}')
+    finally:
+        executor.shutdown()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``stability_monitor_node`` (and ``stability-monitor run``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = StabilityMonitorNode()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StabilityMonitorError as err:
+        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+__all__ = ['StabilityMonitorNode', 'main', 'spin']
+
+
+if __name__ == '__main__':
+    sys.exit(main())

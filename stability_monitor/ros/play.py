@@ -1,0 +1,130 @@
+"""``stability-monitor play``: replay a bag's messages with their recorded timing.
+
+For machines without ``ros2 bag``. Messages are published as the serialized bytes stored in
+the bag (no decode/encode), on their recorded topics and types, paced by their log times
+(scaled by ``rate``); ``/clock`` carries the log time for nodes with ``use_sim_time``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock
+
+from ..core.errors import StabilityMonitorError
+from ..io.bag import TYPESTORE
+
+REPLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Topics a late subscriber expects to find (``robot_state_publisher`` latches these).
+LATCHED_TOPICS = ('/robot_description', '/tf_static')
+
+
+class PlayError(StabilityMonitorError):
+    """The bag cannot be replayed (unreadable, unknown message type)."""
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of ``pkg/msg/Name``.
+
+    Raises:
+        PlayError: the message package is not installed.
+    """
+    package, _, name = msgtype.split('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError) as err:
+        raise PlayError(f'cannot publish {msgtype}: message package {package} is not '
+                        'installed') from err
+
+
+def _sleep_until(deadline: float) -> None:
+    """Sleep, then spin for the last half millisecond: 1 kHz needs better than sleep()."""
+    while True:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0.0:
+            return
+        if remaining > 6e-4:
+            time.sleep(remaining - 5e-4)
+
+
+def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
+         wait_for: str | None = None, wait_timeout: float = 10.0,
+         node: Node | None = None, on_start: Callable[[], None] | None = None) -> int:
+    """Publish every message of ``bag`` in log order, paced by the log times.
+
+    Args:
+        bag: rosbag2 directory.
+        rate: Speed factor (2.0 = twice as fast).
+        clock: Also publish ``/clock`` with each message's log time.
+        wait_for: Before starting, wait (up to ``wait_timeout`` s) until this topic has a
+            subscriber.
+        wait_timeout: See ``wait_for``.
+        node: Node to publish from (default: a new ``stability_monitor_play`` node; rclpy
+            must be initialised).
+        on_start: Called once the publishers exist, just before the first message.
+
+    Returns:
+        Number of messages published.
+
+    Raises:
+        PlayError: the bag cannot be read or a type cannot be published.
+    """
+    if not rate > 0.0:
+        raise PlayError(f'--rate must be positive, got {rate}')
+    own = node is None
+    node = node or Node('stability_monitor_play')
+    try:
+        try:
+            reader = AnyReader([bag], default_typestore=TYPESTORE)
+            reader.open()
+        except Exception as err:  # rosbags raises several unrelated types
+            raise PlayError(f'cannot read bag {bag}: {err}') from err
+        try:
+            publishers = {}
+            for connection in reader.connections:
+                if connection.topic not in publishers:
+                    qos = LATCHED_QOS if connection.topic in LATCHED_TOPICS else REPLAY_QOS
+                    publishers[connection.topic] = node.create_publisher(
+                        message_class(connection.msgtype), connection.topic, qos)
+            clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
+            if wait_for is not None:
+                deadline = time.monotonic() + wait_timeout
+                while node.count_subscribers(wait_for) == 0 and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                time.sleep(0.2)  # let the remaining topics match too
+            if on_start is not None:
+                on_start()
+            count = 0
+            start_wall = time.perf_counter()
+            first: int | None = None
+            last_clock = -1
+            for connection, log_time, raw in reader.messages():
+                if first is None:
+                    first = log_time
+                _sleep_until(start_wall + (log_time - first) * 1e-9 / rate)
+                if clock_pub is not None and log_time != last_clock:
+                    message = Clock()
+                    message.clock.sec, message.clock.nanosec = divmod(log_time, 1_000_000_000)
+                    clock_pub.publish(message)
+                    last_clock = log_time
+                publishers[connection.topic].publish(bytes(raw))
+                count += 1
+            return count
+        finally:
+            reader.close()
+    finally:
+        if own:
+            node.destroy_node()

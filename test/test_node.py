@@ -1,0 +1,154 @@
+"""The live node over real DDS on this host: a simulated bag replayed by ``play`` in one
+process, the node in another, every output collected here and compared with ``analyze``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+pytest.importorskip('mujoco')
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped
+from mcap.reader import make_reader
+
+from helpers import PARAMS
+from ros_helpers import Collector, new_domain, node_process, play_process
+from stability_monitor.analyze import NODE_NAMESPACE, analyze
+from stability_monitor.core import load_params
+from stability_monitor.io.bag import TYPESTORE
+from stability_monitor.outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS
+from stability_monitor.sim.humanoid import HumanoidSim
+from stability_monitor.sim.record import record
+from stability_monitor.sim.scenario import Scenario
+
+pytestmark = [pytest.mark.ros, pytest.mark.sim]
+SECONDS = 10.0
+OUTPUTS = {f'{NODE_NAMESPACE}/{t.name}': PointStamped if t.msgtype == POINT else Vector3Stamped
+           for t in TRIPLE_TOPICS}
+OUTPUTS[f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'] = PolygonStamped
+
+
+def _by_stamp(raw_messages: list[bytes], msgtype: str) -> dict[int, object]:
+    out = {}
+    for raw in raw_messages:
+        msg = TYPESTORE.deserialize_cdr(bytes(raw), msgtype)
+        out[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
+    return out
+
+
+def _triple(msg: object) -> np.ndarray:
+    v = getattr(msg, 'point', None) or msg.vector  # type: ignore[attr-defined]
+    return np.array([v.x, v.y, v.z])
+
+
+@pytest.fixture(scope='module')
+def live_run(tmp_path_factory: pytest.TempPathFactory):
+    """Record 10 s of the simulated robot, analyse it, and replay it through the node."""
+    folder = tmp_path_factory.mktemp('live')
+    params = load_params(PARAMS)
+    sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames={
+        'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'})
+    urdf_text = Path(params.robot_description_file).read_text()
+    recording = record(sim, Scenario('single_support', sim.joint_names), folder / 'bag',
+                       params, duration=SECONDS, robot_description=urdf_text)
+    summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_plot=False)
+    # The node gets its URDF from the robot_description topic and runs on /clock.
+    document = yaml.safe_load(PARAMS.read_text())
+    document['stability_monitor']['ros__parameters']['robot_description_file'] = ''
+    node_params = folder / 'node.yaml'
+    node_params.write_text(yaml.safe_dump(document))
+    domain = new_domain()
+    node = node_process(node_params, domain, '-p', 'use_sim_time:=true')
+    collector = Collector(domain, {**OUTPUTS, '/diagnostics': DiagnosticArray})
+    try:
+        node.wait_for_line('waiting for the URDF on robot_description')
+        player = play_process(folder / 'bag', domain, '--clock')
+        node.wait_for_line('monitoring 23 joints', timeout=30)
+        deadline = time.monotonic() + SECONDS + 30
+        while player.popen.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert player.stop() == 0, player.text
+        time.sleep(1.5)  # the last outputs in flight
+    finally:
+        code = node.stop()
+        collector.close()
+    assert code == 0, node.text
+    assert 'Traceback' not in node.text, node.text
+    return recording, summary, collector.messages, node
+
+
+def test_every_sample_processed_without_loss(live_run) -> None:
+    recording, _, messages, _ = live_run
+    received = _by_stamp(messages[f'{NODE_NAMESPACE}/com'], 'geometry_msgs/msg/PointStamped')
+    expected = set(recording.stamps_ns.tolist())
+    print(f'{len(received)} of {len(expected)} samples received')
+    assert set(received) == expected
+
+
+def test_live_outputs_equal_analyze(live_run) -> None:
+    """Every message of every output topic equals analyze's output bag (to 1e-9), and a
+    topic is silent exactly where analyze found the quantity undefined."""
+    _, summary, messages, _ = live_run
+    offline: dict[str, dict[int, object]] = {}
+    with summary.bag.open('rb') as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            msg = TYPESTORE.deserialize_cdr(message.data, schema.name)
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            offline.setdefault(channel.topic, {})[stamp] = msg
+    checked = 0
+    for topic in OUTPUTS:
+        msgtype = f'geometry_msgs/msg/{OUTPUTS[topic].__name__}'
+        live = _by_stamp(messages[topic], msgtype)
+        reference = offline.get(topic, {})
+        assert set(live) == set(reference), topic
+        for stamp, msg in live.items():
+            expected = reference[stamp]
+            if msgtype.endswith('PolygonStamped'):
+                got = [[p.x, p.y, p.z] for p in msg.polygon.points]
+                want = [[p.x, p.y, p.z] for p in expected.polygon.points]
+                assert np.allclose(got, want, atol=1e-9, rtol=0), (topic, stamp)
+            else:
+                assert np.allclose(_triple(msg), _triple(expected), atol=1e-9, rtol=0), \
+                    (topic, stamp)
+            assert msg.header.frame_id == 'world'
+            checked += 1
+    print(f'{checked} live messages on {len(OUTPUTS)} topics equal the analyze bag')
+    assert checked > 10 * SECONDS * 1000
+
+
+def test_urdf_from_topic_and_sim_time(live_run) -> None:
+    recording, _, messages, node = live_run
+    assert 'waiting for the URDF on robot_description' in node.text
+    diagnostics = [TYPESTORE.deserialize_cdr(bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray')
+                   for raw in messages['/diagnostics']]
+    assert diagnostics
+    stamps = [d.header.stamp.sec + d.header.stamp.nanosec * 1e-9 for d in diagnostics]
+    first, last = recording.stamps_ns[0] * 1e-9, recording.stamps_ns[-1] * 1e-9
+    # use_sim_time: the node's clock follows /clock (the bag's time, years before now).
+    in_bag_time = [s for s in stamps if first - 1.0 <= s <= last + 1.0]
+    assert len(in_bag_time) >= 0.5 * len(stamps), stamps
+    names = {s.name for d in diagnostics for s in d.status}
+    assert names == {'stability_monitor: stability'}
+
+
+def test_bad_parameters_refuse_to_start(tmp_path: Path) -> None:
+    document = yaml.safe_load(PARAMS.read_text())
+    document['stability_monitor']['ros__parameters']['left_foot']['contact_force_treshold'] = 5.0
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(yaml.safe_dump(document))
+    node = node_process(bad, new_domain())
+    deadline = time.monotonic() + 30
+    while node.popen.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    code = node.stop()
+    assert code == 1
+    lines = [line for line in node.output if line.strip()]
+    assert lines == ["stability_monitor: error: unknown parameter "
+                     "'left_foot.contact_force_treshold' (did you mean "
+                     "'left_foot.contact_force_threshold'?)"], node.text
