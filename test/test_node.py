@@ -16,9 +16,9 @@ pytest.importorskip('mujoco')
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped
 from mcap.reader import make_reader
+from ros_helpers import Collector, new_domain, node_process, play_process
 
 from helpers import PARAMS
-from ros_helpers import Collector, new_domain, node_process, play_process
 from stability_monitor.analyze import NODE_NAMESPACE, analyze
 from stability_monitor.core import load_params
 from stability_monitor.io.bag import TYPESTORE
@@ -48,8 +48,8 @@ def _triple(msg: object) -> np.ndarray:
 
 
 @pytest.fixture(scope='module')
-def live_run(tmp_path_factory: pytest.TempPathFactory):
-    """Record 10 s of the simulated robot, analyse it, and replay it through the node."""
+def recorded(tmp_path_factory: pytest.TempPathFactory):
+    """10 s of the simulated robot at 1 kHz, analysed offline."""
     folder = tmp_path_factory.mktemp('live')
     params = load_params(PARAMS)
     sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames={
@@ -58,19 +58,23 @@ def live_run(tmp_path_factory: pytest.TempPathFactory):
     recording = record(sim, Scenario('single_support', sim.joint_names), folder / 'bag',
                        params, duration=SECONDS, robot_description=urdf_text)
     summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_plot=False)
-    # The node gets its URDF from the robot_description topic and runs on /clock.
+    return folder, recording, summary
+
+
+def _replay(folder: Path, topics: dict, rate: float, *node_args: str):
+    """Replay the bag through a node whose URDF comes from robot_description."""
     document = yaml.safe_load(PARAMS.read_text())
     document['stability_monitor']['ros__parameters']['robot_description_file'] = ''
     node_params = folder / 'node.yaml'
     node_params.write_text(yaml.safe_dump(document))
     domain = new_domain()
-    node = node_process(node_params, domain, '-p', 'use_sim_time:=true')
-    collector = Collector(domain, {**OUTPUTS, '/diagnostics': DiagnosticArray})
+    node = node_process(node_params, domain, *node_args)
+    collector = Collector(domain, topics)
     try:
         node.wait_for_line('waiting for the URDF on robot_description')
-        player = play_process(folder / 'bag', domain, '--clock')
+        player = play_process(folder / 'bag', domain, '--clock', '--rate', str(rate))
         node.wait_for_line('monitoring 23 joints', timeout=30)
-        deadline = time.monotonic() + SECONDS + 30
+        deadline = time.monotonic() + SECONDS / rate + 30
         while player.popen.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
         assert player.stop() == 0, player.text
@@ -80,11 +84,30 @@ def live_run(tmp_path_factory: pytest.TempPathFactory):
         collector.close()
     assert code == 0, node.text
     assert 'Traceback' not in node.text, node.text
-    return recording, summary, collector.messages, node
+    return collector.messages, node
 
 
-def test_every_sample_processed_without_loss(live_run) -> None:
-    recording, _, messages, _ = live_run
+@pytest.fixture(scope='module')
+def live_run(recorded):
+    """Every output topic, at half speed (the collector here decodes in Python)."""
+    folder, recording, summary = recorded
+    messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray}, 0.5,
+                             '-p', 'use_sim_time:=true')
+    return recording, summary, messages, node
+
+
+@pytest.fixture(scope='module')
+def full_rate_run(recorded):
+    """At the recorded 1 kHz, collecting one output topic."""
+    folder, recording, _ = recorded
+    messages, _ = _replay(folder, {f'{NODE_NAMESPACE}/com': PointStamped}, 1.0)
+    return recording, messages
+
+
+@pytest.mark.parametrize('run', ['live_run', 'full_rate_run'])
+def test_every_sample_processed_without_loss(run: str, request: pytest.FixtureRequest) -> None:
+    result = request.getfixturevalue(run)
+    recording, messages = result[0], result[-2] if run == 'live_run' else result[-1]
     received = _by_stamp(messages[f'{NODE_NAMESPACE}/com'], 'geometry_msgs/msg/PointStamped')
     expected = set(recording.stamps_ns.tolist())
     print(f'{len(received)} of {len(expected)} samples received')
