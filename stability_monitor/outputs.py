@@ -57,11 +57,11 @@ POLYGON_TOPIC = 'support_polygon'
 
 
 def triple_values(criteria: Criteria, ground_height: float) -> np.ndarray:
-    """Every triple topic's values: (n, len(TRIPLE_TOPICS), 3); a row holding NaN is
-    undefined at that instant and is not published.
+    """Every triple topic's values: (n, len(TRIPLE_TOPICS), 3).
 
-    Points lie on the ground (z = ``ground_height``), except the CoM; margins carry the
-    vector to the nearest boundary point in x, y and the signed distance in z.
+    A row holding NaN is undefined at that instant and is not published. Points lie on
+    the ground (z = ``ground_height``), except the CoM; margins carry the vector to the
+    nearest boundary point in x, y and the signed distance in z.
     """
     n = len(criteria)
     out = np.empty((n, len(TRIPLE_TOPICS), 3))

@@ -16,9 +16,9 @@ pytest.importorskip('mujoco')
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped
 from mcap.reader import make_reader
-from ros_helpers import Collector, new_domain, node_process, play_process
 
 from helpers import PARAMS
+from ros_helpers import Collector, new_domain, node_process, play_process
 from stability_monitor.analyze import NODE_NAMESPACE, analyze
 from stability_monitor.core import load_params
 from stability_monitor.io.bag import TYPESTORE
@@ -125,8 +125,8 @@ def test_live_outputs_equal_analyze(live_run) -> None:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             offline.setdefault(channel.topic, {})[stamp] = msg
     checked = 0
-    for topic in OUTPUTS:
-        msgtype = f'geometry_msgs/msg/{OUTPUTS[topic].__name__}'
+    for topic, msg_class in OUTPUTS.items():
+        msgtype = f'geometry_msgs/msg/{msg_class.__name__}'
         live = _by_stamp(messages[topic], msgtype)
         reference = offline.get(topic, {})
         assert set(live) == set(reference), topic
