@@ -29,6 +29,7 @@ from stability_monitor.sim.scenario import Scenario
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 SECONDS = 10.0
+SHORT_SECONDS = 4.0
 OUTPUTS = {f'{NODE_NAMESPACE}/{t.name}': PointStamped if t.msgtype == POINT else Vector3Stamped
            for t in TRIPLE_TOPICS}
 OUTPUTS[f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'] = PolygonStamped
@@ -47,21 +48,30 @@ def _triple(msg: object) -> np.ndarray:
     return np.array([v.x, v.y, v.z])
 
 
-@pytest.fixture(scope='module')
-def recorded(tmp_path_factory: pytest.TempPathFactory):
-    """10 s of the simulated robot at 1 kHz, analysed offline."""
-    folder = tmp_path_factory.mktemp('live')
+def _record(folder: Path, seconds: float):
     params = load_params(PARAMS)
     sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames={
         'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'})
     urdf_text = Path(params.robot_description_file).read_text()
     recording = record(sim, Scenario('single_support', sim.joint_names), folder / 'bag',
-                       params, duration=SECONDS, robot_description=urdf_text)
+                       params, duration=seconds, robot_description=urdf_text)
     summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_plot=False)
     return folder, recording, summary
 
 
-def _replay(folder: Path, topics: dict, rate: float, *node_args: str):
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory: pytest.TempPathFactory):
+    """10 s of the simulated robot at 1 kHz, analysed offline."""
+    return _record(tmp_path_factory.mktemp('live'), SECONDS)
+
+
+@pytest.fixture(scope='module')
+def recorded_short(tmp_path_factory: pytest.TempPathFactory):
+    """4 s (standing, swaying, weight shift) for the every-topic comparison."""
+    return _record(tmp_path_factory.mktemp('live_short'), SHORT_SECONDS)
+
+
+def _replay(folder: Path, topics: dict, rate: float, seconds: float, *node_args: str):
     """Replay the bag through a node whose URDF comes from robot_description."""
     document = yaml.safe_load(PARAMS.read_text())
     document['stability_monitor']['ros__parameters']['robot_description_file'] = ''
@@ -74,7 +84,7 @@ def _replay(folder: Path, topics: dict, rate: float, *node_args: str):
         node.wait_for_line('waiting for the URDF on robot_description')
         player = play_process(folder / 'bag', domain, '--clock', '--rate', str(rate))
         node.wait_for_line('monitoring 23 joints', timeout=30)
-        deadline = time.monotonic() + SECONDS / rate + 30
+        deadline = time.monotonic() + seconds / rate + 30
         while player.popen.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
         assert player.stop() == 0, player.text
@@ -88,11 +98,12 @@ def _replay(folder: Path, topics: dict, rate: float, *node_args: str):
 
 
 @pytest.fixture(scope='module')
-def live_run(recorded):
-    """Every output topic, at half speed (the collector here decodes in Python)."""
-    folder, recording, summary = recorded
-    messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray}, 0.5,
-                             '-p', 'use_sim_time:=true')
+def live_run(recorded_short):
+    """Every output topic, at quarter speed: a Python collector of 20 topics at 1 kHz does
+    not fit beside the node on two cores."""
+    folder, recording, summary = recorded_short
+    messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray}, 0.25,
+                             SHORT_SECONDS, '-p', 'use_sim_time:=true')
     return recording, summary, messages, node
 
 
@@ -100,7 +111,7 @@ def live_run(recorded):
 def full_rate_run(recorded):
     """At the recorded 1 kHz, collecting one output topic."""
     folder, recording, _ = recorded
-    messages, _ = _replay(folder, {f'{NODE_NAMESPACE}/com': PointStamped}, 1.0)
+    messages, _ = _replay(folder, {f'{NODE_NAMESPACE}/com': PointStamped}, 1.0, SECONDS)
     return recording, messages
 
 
@@ -142,7 +153,7 @@ def test_live_outputs_equal_analyze(live_run) -> None:
             assert msg.header.frame_id == 'world'
             checked += 1
     print(f'{checked} live messages on {len(OUTPUTS)} topics equal the analyze bag')
-    assert checked > 10 * SECONDS * 1000
+    assert checked > 10 * SHORT_SECONDS * 1000
 
 
 def test_urdf_from_topic_and_sim_time(live_run) -> None:
