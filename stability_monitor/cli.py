@@ -44,35 +44,11 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .analyze import analyze
-    from .resources import share_path
-    from .sim.humanoid import HumanoidSim
-    from .sim.record import record
-    from .sim.scenario import Scenario
+    from .demo import run_demo
 
-    params = load_params(share_path('config', 'sm_humanoid.yaml'))
-    args.out.mkdir(parents=True, exist_ok=True)
-    bag = args.out / 'input_bag'
-    if bag.exists():
-        import shutil
-        shutil.rmtree(bag)
-    sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames={
-        'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'})
-    scenario = Scenario(args.scenario, sim.joint_names)
-    duration = args.duration or scenario.duration
-    print(f'simulating scenario {args.scenario!r} for {duration:.1f} s at 1 kHz (MuJoCo) ...')
-    record(sim, scenario, bag, params, duration=duration,
-           robot_description=Path(params.robot_description_file).read_text())
-    print(f'wrote {bag}')
-    summary = analyze(bag, params, out_dir=args.out)
-    print(f'analysed {summary.samples} samples in {summary.seconds:.1f} s')
-    for reason, count in summary.problems.most_common(5):
-        print(f'  {count:7d} x {reason}')
-    for path in (summary.csv, summary.bag, summary.plot):
-        if path is not None:
-            print(f'wrote {path}')
-    print('open stability.png to see the run; stability.mcap opens in Foxglove')
-    return 0
+    return run_demo(args.out, scenario_name=args.scenario, duration=args.duration,
+                    factor=args.rate, viewer=args.viewer,
+                    live=False if args.no_live_view else None)
 
 
 def _play(args: argparse.Namespace) -> int:
@@ -136,16 +112,24 @@ def build_parser() -> argparse.ArgumentParser:
     play.set_defaults(run=_play)
 
     demo = sub.add_parser(
-        'demo', help='simulate the project humanoid and analyse the run',
-        description='Run a scripted scenario of the project humanoid in MuJoCo (needs the '
-                    "'sim' extra), record its inputs as a bag and analyse it.")
-    demo.add_argument('--scenario', default='tip',
+        'demo', help='the simulated humanoid through the live monitor',
+        description='Run the project humanoid in MuJoCo (the sim extra), publish its '
+                    'joint states, odometry and foot wrenches over ROS 2 on this host at '
+                    '1 kHz, run the monitor node beside it with a live view, then analyse '
+                    'the recording into --out.')
+    demo.add_argument('--scenario', default='full',
                       choices=('stand', 'sway', 'single_support', 'tip', 'push', 'full'),
                       help='motion script (default: %(default)s)')
     demo.add_argument('--duration', type=float, default=None,
                       help='seconds to simulate (default: the scenario length)')
     demo.add_argument('--out', type=Path, default=Path('demo_out'),
                       help='output folder (default: %(default)s)')
+    demo.add_argument('--rate', type=float, default=1.0,
+                      help='real-time factor (default 1.0; 0.5 = half speed)')
+    demo.add_argument('--viewer', action='store_true',
+                      help="open MuJoCo's viewer (needs a display)")
+    demo.add_argument('--no-live-view', action='store_true',
+                      help='print phase changes instead of the live terminal view')
     demo.set_defaults(run=_demo)
     return parser
 

@@ -213,7 +213,7 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    console = Console(stderr=False)
+    console = Console(stderr=False, soft_wrap=True)
     live = console.is_terminal if live is None else live
     config = share_path('config', 'sm_humanoid.yaml')
     params = load_params(config)
@@ -317,7 +317,7 @@ def _simulate(sim: HumanoidSim, scenario: Scenario, duration: float, factor: flo
             t = sim.time - start_time
             command = scenario(t)
             sim.push_force = command.push
-            frame = sim.frame()
+            frame = sim.frame(truth=False)
             stamp = STAMP_OFFSET_NS + k * 1_000_000
             for contact, (frame_id, force, torque) in frame.wrenches.items():
                 raw = messages.wrench_stamped(stamp, frame_id, force, torque)

@@ -241,8 +241,8 @@ class HumanoidSim:
                 out.setdefault(int(body1), []).append((contact.pos.copy(), -force))
         return out
 
-    def frame(self) -> SimFrame:
-        """What the robot publishes now, with MuJoCo ground truth.
+    def frame(self, *, truth: bool = True) -> SimFrame:
+        """What the robot publishes now, with MuJoCo ground truth unless ``truth=False``.
 
         ``truth`` holds: ``com``, ``com_velocity`` (MuJoCo subtree CoM and its velocity),
         ``ground_force`` (sum of all contact forces on the robot), ``cop`` (pressure-weighted
@@ -252,10 +252,9 @@ class HumanoidSim:
         ``other_contact_force`` (force on bodies without a sensor: the robot has fallen).
         """
         mujoco.mj_forward(self.mj, self.data)
-        mujoco.mj_subtreeVel(self.mj, self.data)
         data = self.data
         forces = self._contact_forces()
-        truth: dict[str, np.ndarray] = {}
+        values: dict[str, np.ndarray] = {}
         wrenches: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
         total_force = np.zeros(3)
         weighted = np.zeros(2)
@@ -271,39 +270,53 @@ class HumanoidSim:
                 moment += np.cross(point - origin, f)
                 foot_weighted += point[:2] * f[2]
             wrenches[name] = (frame, frame_rotation.T @ force, frame_rotation.T @ moment)
-            truth[f'cop_{name}'] = (foot_weighted / force[2] if force[2] > 1.0
-                                    else np.full(2, np.nan))
             total_force += force
             weighted += foot_weighted
-            sole_id = self.robot.model.getFrameId(self.params.contact(name).frame)
-            sole_rotation = rotation @ self.robot.model.frames[sole_id].placement.rotation
-            truth[f'tilt_{name}'] = np.array([np.arccos(np.clip(sole_rotation[2, 2], -1, 1))])
+            if truth:
+                values[f'cop_{name}'] = (foot_weighted / force[2] if force[2] > 1.0
+                                         else np.full(2, np.nan))
+                sole_id = self.robot.model.getFrameId(self.params.contact(name).frame)
+                sole = rotation @ self.robot.model.frames[sole_id].placement.rotation
+                values[f'tilt_{name}'] = np.array([np.arccos(np.clip(sole[2, 2], -1, 1))])
+        if not truth:
+            return self._published(wrenches, values)
+        mujoco.mj_subtreeVel(self.mj, self.data)
         feet = {body for _, body, _ in self._sensor.values()}
-        truth['other_contact_force'] = np.array([sum(
+        values['other_contact_force'] = np.array([sum(
             float(np.linalg.norm(f)) for body, items in forces.items() if body not in feet
             for _, f in items)])
         com = data.subtree_com[self._root_body].copy()
         com_velocity = data.subtree_linvel[self._root_body].copy()
-        truth['com'] = com
-        truth['com_velocity'] = com_velocity
-        truth['ground_force'] = total_force
-        truth['cop'] = weighted / total_force[2] if total_force[2] > 1.0 else np.full(2, np.nan)
+        values['com'] = com
+        values['com_velocity'] = com_velocity
+        values['ground_force'] = total_force
+        values['cop'] = (weighted / total_force[2] if total_force[2] > 1.0
+                         else np.full(2, np.nan))
         h = self.params.ground_height
-        truth['zram'] = (com[:2] - (com[2] - h) / total_force[2] * total_force[:2]
-                         if total_force[2] > 1.0 else np.full(2, np.nan))
+        values['zram'] = (com[:2] - (com[2] - h) / total_force[2] * total_force[:2]
+                          if total_force[2] > 1.0 else np.full(2, np.nan))
         omega = np.sqrt(self.params.gravity / (com[2] - h))
-        truth['capture_point'] = com[:2] + com_velocity[:2] / omega
+        values['capture_point'] = com[:2] + com_velocity[:2] / omega
         q, v, a = self._pinocchio_state()
         pin.computeCentroidalMomentumTimeVariation(self.robot.model, self._pin_data, q, v, a)
-        truth['hgdot'] = self._pin_data.dhg.angular.copy()
-        truth['q'], truth['v'], truth['a'] = q, v, a
+        values['hgdot'] = self._pin_data.dhg.angular.copy()
+        values['q'], values['v'], values['a'] = q, v, a
+        return self._published(wrenches, values, v)
+
+    def _published(self, wrenches: dict[str, tuple[str, np.ndarray, np.ndarray]],
+                   truth: dict[str, np.ndarray], v: np.ndarray | None = None) -> SimFrame:
+        data = self.data
         w, x, y, z = data.qpos[3:7]
+        if v is None:
+            rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
+            linear, angular = rotation.T @ data.qvel[:3], data.qvel[3:6].copy()
+        else:
+            linear, angular = v[:3].copy(), v[3:6].copy()
         return SimFrame(
             time=float(data.time), joint_names=self.joint_names,
             joint_positions=data.qpos[self._qadr].copy(),
             joint_velocities=data.qvel[self._dadr].copy(),
             base_position=data.qpos[:3].copy(),
             base_orientation_xyzw=np.array([x, y, z, w]),
-            base_linear_velocity_in_base=v[:3].copy(),
-            base_angular_velocity_in_base=v[3:6].copy(),
+            base_linear_velocity_in_base=linear, base_angular_velocity_in_base=angular,
             wrenches=wrenches, truth=truth)
