@@ -208,8 +208,7 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
              factor: float = 1.0, viewer: bool = False, live: bool | None = None) -> int:
     """Run the live demo; returns the process exit code."""
     from rich.console import Console
-    from rich.live import Live
-    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
@@ -250,6 +249,7 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
         console.print(f'demo: scenario {scenario_name!r}, {duration:.1f} s of simulated '
                       f'time at 1 kHz, x{factor:g} real time; monitor node pid {node.pid}')
         writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)  # on close
         with writer:
             conns = {
                 'joints': writer.add_connection(absolute(params.joint_states_topic),
@@ -276,13 +276,14 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
             node.wait(timeout=15)
         except subprocess.TimeoutExpired:
             node.kill()
-    console.print(f'live monitor received {state.received} margin messages; analysing the '
-                  'recorded inputs offline ...')
+    console.print(f'simulated {state.sim_time:.1f} s at x{state.factor:.2f} real time; the '
+                  f'view received {state.received} margin messages; analysing the recorded '
+                  'inputs offline ...')
     summary = analyze(bag, params, out_dir=out)
     _merge(bag, out / 'stability.mcap', out / 'demo.mcap')
     console.print(f'\ndone in {time.perf_counter() - started:.1f} s. In {out}/:')
-    console.print(f'  demo.mcap        inputs and outputs, open in Foxglove '
-                  f'(https://app.foxglove.dev, "Open local file")')
+    console.print('  demo.mcap        inputs and outputs, open in Foxglove '
+                  '(https://app.foxglove.dev, "Open local file")')
     console.print('  input_bag/       the inputs as a rosbag2 (replay: stability-monitor '
                   f'play {bag})')
     console.print('  stability.csv    every criterion per sample')

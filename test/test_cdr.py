@@ -110,3 +110,22 @@ def test_truncated_and_foreign_buffers_are_refused() -> None:
         decode_wrench_stamped(b'\x00\x00\x00\x00' + bytes(60))  # big-endian header
     with pytest.raises(CdrError):
         decode_odometry(messages.wrench_stamped(0, 'x', np.zeros(3), np.zeros(3)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(names, stamps, st.booleans(), frames, st.data())
+def test_input_encoders_match_rosbags(joint_names: list[str], stamp: int, with_velocity: bool,
+                                      frame: str, data: st.DataObject) -> None:
+    n = len(joint_names)
+    position = np.array(data.draw(st.lists(finite, min_size=n, max_size=n)))
+    velocity = np.array(data.draw(st.lists(finite, min_size=n, max_size=n)))
+    six = np.array(data.draw(st.lists(finite, min_size=13, max_size=13)))
+    encode = messages.JointStateEncoder()
+    for _ in range(2):  # second call: cached names
+        assert encode(stamp, tuple(joint_names), position,
+                      velocity if with_velocity else None) == messages.joint_state_generic(
+            stamp, tuple(joint_names), position, velocity if with_velocity else None)
+    assert messages.wrench_stamped(stamp, frame, six[:3], six[3:6]) == \
+        messages.wrench_stamped_generic(stamp, frame, six[:3], six[3:6])
+    assert messages.odometry(stamp, frame, 'base', six[:3], six[3:7], six[7:10], six[10:]) == \
+        messages.odometry_generic(stamp, frame, 'base', six[:3], six[3:7], six[7:10], six[10:])

@@ -189,3 +189,86 @@ class StampedEncoder:
         """A ``PolygonStamped`` from an (N, 3) array [m]."""
         body = np.ascontiguousarray(points, dtype='<f4').tobytes()
         return self._header(stamp_ns) + self._pad4 + _U32.pack(len(points)) + body
+
+
+class _Buffer:
+    """A little-endian CDR buffer: fields aligned relative to the end of the 4-byte header."""
+
+    def __init__(self) -> None:
+        self.data = bytearray(b'\x00\x01\x00\x00')
+
+    def align(self, size: int) -> None:
+        self.data += b'\x00' * (-(len(self.data) - 4) % size)
+
+    def u32(self, value: int) -> None:
+        self.align(4)
+        self.data += _U32.pack(value)
+
+    def string(self, text: str) -> None:
+        raw = text.encode() + b'\x00'
+        self.u32(len(raw))
+        self.data += raw
+
+    def header(self, stamp_ns: int, frame_id: str) -> None:
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        self.data += _STAMP.pack(sec, nanosec)
+        self.string(frame_id)
+
+    def doubles(self, values: np.ndarray, *, sequence: bool) -> None:
+        if sequence:
+            self.u32(len(values))
+            if not len(values):
+                return
+        self.align(8)
+        self.data += np.ascontiguousarray(values, dtype='<f8').tobytes()
+
+
+class JointStateEncoder:
+    """Encode ``sensor_msgs/msg/JointState`` (empty frame_id, no effort).
+
+    The name list is serialized once per distinct list.
+    """
+
+    def __init__(self) -> None:
+        self._names: tuple[str, ...] | None = None
+        self._prefix = b''
+
+    def __call__(self, stamp_ns: int, names: tuple[str, ...], position: np.ndarray,
+                 velocity: np.ndarray | None = None) -> bytes:
+        """The serialized message."""
+        buffer = _Buffer()
+        buffer.header(stamp_ns, '')
+        buffer.align(4)
+        if names != self._names:
+            start = len(buffer.data)
+            buffer.u32(len(names))
+            for name in names:
+                buffer.string(name)
+            self._names, self._prefix = names, bytes(buffer.data[start:])
+        else:
+            buffer.data += self._prefix
+        buffer.doubles(position, sequence=True)
+        buffer.doubles(np.zeros(0) if velocity is None else velocity, sequence=True)
+        buffer.u32(0)  # effort
+        return bytes(buffer.data)
+
+
+def encode_wrench_stamped(stamp_ns: int, frame_id: str, force: np.ndarray,
+                          torque: np.ndarray) -> bytes:
+    """Serialized ``geometry_msgs/msg/WrenchStamped``."""
+    buffer = _Buffer()
+    buffer.header(stamp_ns, frame_id)
+    buffer.doubles(np.concatenate([force, torque]), sequence=False)
+    return bytes(buffer.data)
+
+
+def encode_odometry(stamp_ns: int, frame_id: str, child_frame_id: str, position: np.ndarray,
+                    orientation_xyzw: np.ndarray, linear: np.ndarray,
+                    angular: np.ndarray) -> bytes:
+    """Serialized ``nav_msgs/msg/Odometry`` with zero covariances."""
+    buffer = _Buffer()
+    buffer.header(stamp_ns, frame_id)
+    buffer.string(child_frame_id)
+    buffer.doubles(np.concatenate([position, orientation_xyzw, np.zeros(36), linear, angular,
+                                   np.zeros(36)]), sequence=False)
+    return bytes(buffer.data)

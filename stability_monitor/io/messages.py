@@ -1,4 +1,8 @@
-"""Build and serialize the input messages with ``rosbags`` (for bags written without ROS)."""
+"""Serialized input messages (for bags and publishers that work without ROS tools).
+
+``joint_state``, ``wrench_stamped`` and ``odometry`` use the hand encoders of :mod:`.cdr`
+(tested against ``rosbags``' deserializer); the rest goes through ``rosbags``.
+"""
 
 from __future__ import annotations
 
@@ -7,15 +11,34 @@ from typing import Any
 import numpy as np
 
 from .bag import TYPESTORE
+from .cdr import JointStateEncoder, encode_odometry, encode_wrench_stamped
 
 _T = TYPESTORE.types
-_EMPTY = np.zeros(0)
-
-
 def _header(stamp_ns: int, frame_id: str) -> Any:
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return _T['std_msgs/msg/Header'](stamp=_T['builtin_interfaces/msg/Time'](
         sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def joint_state_generic(stamp_ns: int, names: tuple[str, ...], position: np.ndarray,
+                        velocity: np.ndarray | None = None) -> bytes:
+    """Serialized ``sensor_msgs/msg/JointState`` by ``rosbags`` (the tests' reference)."""
+    empty = np.zeros(0)
+    msg = _T['sensor_msgs/msg/JointState'](
+        header=_header(stamp_ns, ''), name=list(names),
+        position=np.asarray(position, dtype=np.float64),
+        velocity=empty if velocity is None else np.asarray(velocity, dtype=np.float64),
+        effort=empty)
+    return bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+
+
+def wrench_stamped_generic(stamp_ns: int, frame_id: str, force: np.ndarray,
+                           torque: np.ndarray) -> bytes:
+    """Serialized ``geometry_msgs/msg/WrenchStamped`` by ``rosbags``."""
+    msg = _T['geometry_msgs/msg/WrenchStamped'](
+        header=_header(stamp_ns, frame_id),
+        wrench=_T['geometry_msgs/msg/Wrench'](force=_vector(force), torque=_vector(torque)))
+    return bytes(TYPESTORE.serialize_cdr(msg, 'geometry_msgs/msg/WrenchStamped'))
 
 
 def _vector(values: np.ndarray) -> Any:
@@ -23,30 +46,15 @@ def _vector(values: np.ndarray) -> Any:
                                            z=float(values[2]))
 
 
-def joint_state(stamp_ns: int, names: tuple[str, ...], position: np.ndarray,
-                velocity: np.ndarray | None = None) -> bytes:
-    """Serialized ``sensor_msgs/msg/JointState``."""
-    msg = _T['sensor_msgs/msg/JointState'](
-        header=_header(stamp_ns, ''), name=list(names),
-        position=np.asarray(position, dtype=np.float64),
-        velocity=_EMPTY if velocity is None else np.asarray(velocity, dtype=np.float64),
-        effort=_EMPTY)
-    return bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+joint_state = JointStateEncoder()
+wrench_stamped = encode_wrench_stamped
+odometry = encode_odometry
 
 
-def wrench_stamped(stamp_ns: int, frame_id: str, force: np.ndarray,
-                   torque: np.ndarray) -> bytes:
-    """Serialized ``geometry_msgs/msg/WrenchStamped``."""
-    msg = _T['geometry_msgs/msg/WrenchStamped'](
-        header=_header(stamp_ns, frame_id),
-        wrench=_T['geometry_msgs/msg/Wrench'](force=_vector(force), torque=_vector(torque)))
-    return bytes(TYPESTORE.serialize_cdr(msg, 'geometry_msgs/msg/WrenchStamped'))
-
-
-def odometry(stamp_ns: int, frame_id: str, child_frame_id: str, position: np.ndarray,
-             orientation_xyzw: np.ndarray, linear_in_child: np.ndarray,
-             angular_in_child: np.ndarray) -> bytes:
-    """Serialized ``nav_msgs/msg/Odometry`` (twist in ``child_frame_id``, per ROS)."""
+def odometry_generic(stamp_ns: int, frame_id: str, child_frame_id: str, position: np.ndarray,
+                     orientation_xyzw: np.ndarray, linear_in_child: np.ndarray,
+                     angular_in_child: np.ndarray) -> bytes:
+    """Serialized ``nav_msgs/msg/Odometry`` by ``rosbags`` (the reference for the tests)."""
     pose = _T['geometry_msgs/msg/Pose'](
         position=_T['geometry_msgs/msg/Point'](x=float(position[0]), y=float(position[1]),
                                                z=float(position[2])),

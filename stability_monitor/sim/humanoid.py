@@ -25,6 +25,7 @@ import pinocchio as pin
 from ..core.errors import ModelError
 from ..core.model import RobotModel
 from ..core.params import Params
+from ..core.physics import cross
 
 #: A knees-bent standing posture for the project's humanoid [rad].
 STANDING = {
@@ -214,7 +215,7 @@ class HumanoidSim:
         v_base = rotation.T @ data.qvel[:3]
         omega = data.qvel[3:6].copy()
         v[:3], v[3:6] = v_base, omega
-        a[:3] = rotation.T @ data.qacc[:3] - np.cross(omega, v_base)
+        a[:3] = rotation.T @ data.qacc[:3] - cross(omega, v_base)
         a[3:6] = data.qacc[3:6]
         joints = self.robot.model.joints
         for name, qadr, dadr in zip(self.joint_names, self._qadr, self._dadr, strict=True):
@@ -267,7 +268,7 @@ class HumanoidSim:
             foot_weighted = np.zeros(2)
             for point, f in forces.get(body, []):
                 force += f
-                moment += np.cross(point - origin, f)
+                moment += cross(point - origin, f)
                 foot_weighted += point[:2] * f[2]
             wrenches[name] = (frame, frame_rotation.T @ force, frame_rotation.T @ moment)
             total_force += force
