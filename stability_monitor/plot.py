@@ -24,6 +24,9 @@ POINTS = {
 }
 
 
+#: Trajectory samples further outside the polygon than this [m] are left out of the top view.
+FAR_OUTSIDE_M = 0.25
+
 #: Margins below this [mm] are drawn at it (an FRI far outside would flatten the plot).
 MARGIN_FLOOR_MM = 300.0
 
@@ -55,7 +58,11 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
         top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',
                               edgecolor='#9a9a9a', linewidth=0.6, alpha=0.35))
     for prefix, label, colour in POINTS.values():
-        x, y = table.column(f'{prefix}_x'), table.column(f'{prefix}_y')
+        x, y = table.column(f'{prefix}_x').copy(), table.column(f'{prefix}_y').copy()
+        # Break the line where the point is far outside (a fall): no jumps across the view.
+        far = ~(table.column(f'{prefix}_margin') >= -FAR_OUTSIDE_M)  # NaN: no polygon
+        x[far] = np.nan
+        y[far] = np.nan
         if np.isfinite(x).any():
             top.plot(x, y, color=colour, linewidth=1.0, label=label)
             finite = np.flatnonzero(np.isfinite(x))
@@ -69,7 +76,8 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
     top.set_aspect('equal', adjustable='box')
     top.set_xlabel('x [m] (world)')
     top.set_ylabel('y [m] (world)')
-    top.set_title('Top view: support polygons (grey) and point trajectories (dot: last)')
+    top.set_title('Top view: support polygons (grey) and point trajectories\n'
+                  f'(dot: last; not drawn more than {FAR_OUTSIDE_M * 100:.0f} cm outside)')
     top.legend(loc='best', fontsize=8)
     top.grid(alpha=0.3)
 
