@@ -88,7 +88,7 @@ def write_outputs(writer: McapWriter, criteria: Criteria, log_times: list[int],
     every = triple_values(criteria, h)
     for k, topic in enumerate(TRIPLE_TOPICS):
         values = every[:, k]
-        defined = ~np.isnan(values).any(axis=1)
+        defined = np.isfinite(values).all(axis=1)
         data = encoder.triples(criteria.stamp_ns[defined], values[defined])
         writer.write_many(f'{NODE_NAMESPACE}/{topic.name}', topic.msgtype,
                           times[defined].tolist(), data)

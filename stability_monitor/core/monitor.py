@@ -33,6 +33,13 @@ from .model import RobotModel, check_finite
 from .params import ContactParams, Params
 from .samples import OdometrySample, Sample, WrenchSample
 
+#: Inputs beyond these are rejected as implausible (a corrupt message, a unit error).
+MAX_JOINT_POSITION = 1e4  # [rad or m]
+MAX_JOINT_VELOCITY = 1e4  # [rad/s or m/s]
+MAX_FORCE = 1e5  # [N]
+MAX_TORQUE = 1e5  # [N m]
+MAX_BASE_SPEED = 1e3  # [m/s, rad/s] and [m] for the position
+
 __all__ = ['MARGIN_POINTS', 'StabilityMonitor', 'StabilityResult', 'describe', 'summarize']
 
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -134,6 +141,8 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
               *odometry.angular_velocity_in_base.tolist()]
     if not all(map(math.isfinite, values)):
         raise InputError('odometry holds NaN or Inf')
+    if max(map(abs, values)) > MAX_BASE_SPEED:
+        raise InputError('odometry beyond 1000 m or 1000 m/s: implausible')
     x, y, z, w = values[3:7]
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > 1e-3:
@@ -160,7 +169,7 @@ def describe(criteria: Criteria, i: int, contacts: tuple[str, ...]) -> list[tupl
         if state == WRENCH_MISSING:
             out.append((WARN, f'{name}: wrench missing or stale'))
         elif state == WRENCH_INVALID:
-            out.append((WARN, f'{name}: wrench holds NaN/Inf'))
+            out.append((WARN, f'{name}: wrench holds NaN/Inf or absurd values'))
     if flags & NO_SUPPORT and not flags & FAILED:
         out.append((WARN, 'no support contact active'))
     for name, bit in OUTSIDE.items():
@@ -184,7 +193,8 @@ def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
     count('accelerations not known yet (first sample)', flags & ACCELERATION_UNKNOWN)
     for k, name in enumerate(contacts):
         count(f'{name}: wrench missing or stale', criteria.wrench_state[:, k] == WRENCH_MISSING)
-        count(f'{name}: wrench holds NaN/Inf', criteria.wrench_state[:, k] == WRENCH_INVALID)
+        count(f'{name}: wrench holds NaN/Inf or absurd values',
+              criteria.wrench_state[:, k] == WRENCH_INVALID)
     count('no support contact active', (flags & NO_SUPPORT) & ~(flags & FAILED))
     for name, bit in OUTSIDE.items():
         count(f'{name} outside the support polygon', flags & bit)
@@ -257,6 +267,14 @@ class StabilityMonitor:
             contact.detector.active = False
         self._last_stamp = None
         self._stance_anchor = None
+
+    def check_wrench(self, contact: str, wrench: WrenchSample) -> None:
+        """Check a wrench's frame against the URDF before it is kept.
+
+        Raises:
+            InputMismatchError: empty or unknown ``frame_id``.
+        """
+        self._wrench_frame_id(self.contacts[self.contact_names.index(contact)], wrench.frame)
 
     def _wrench_frame_id(self, contact: _Contact, frame: str) -> int:
         fid = contact.wrench_frames.get(frame)
@@ -352,6 +370,9 @@ class StabilityMonitor:
         q = self._neutral.copy()
         self.robot.joint_configuration(mapping, np.asarray(position, dtype=float), q)
         check_finite('joint_states positions', q)
+        if np.abs(q[7:]).max(initial=0.0) > MAX_JOINT_POSITION:
+            raise InputError(f'joint_states positions beyond {MAX_JOINT_POSITION:g}: '
+                             'implausible, sample skipped')
         v = np.zeros(model.nv)
         velocity = joints.velocity
         use_message = (self.params.velocity_source != 'differentiate'
@@ -363,6 +384,9 @@ class StabilityMonitor:
                                  f'{len(velocity)} velocities')
             v[mapping.idx_v] = np.asarray(velocity, dtype=float)[mapping.message_index]
             check_finite('joint_states velocities', v)
+            if np.abs(v).max(initial=0.0) > MAX_JOINT_VELOCITY:
+                raise InputError(f'joint_states velocities beyond {MAX_JOINT_VELOCITY:g}: '
+                                 'implausible, sample skipped')
         elif self.params.velocity_source == 'message':
             raise InputError('joint_states has no velocities (velocity_source: message)')
 
@@ -375,8 +399,10 @@ class StabilityMonitor:
             if wrench is not None:
                 self._wrench_frame_id(contact, wrench.frame)
                 state = WRENCH_OK
-                if not all(map(math.isfinite, [*wrench.force_in_frame.tolist(),
-                                               *wrench.torque_in_frame.tolist()])):
+                values = [*wrench.force_in_frame.tolist(), *wrench.torque_in_frame.tolist()]
+                if not (all(map(math.isfinite, values))
+                        and max(map(abs, values[:3])) <= MAX_FORCE
+                        and max(map(abs, values[3:])) <= MAX_TORQUE):
                     state, wrench = WRENCH_INVALID, None
             wrench_of.append(wrench)
             wrench_state.append(state)

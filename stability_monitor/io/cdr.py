@@ -92,6 +92,8 @@ class JointStateDecoder:
             else:
                 (count,) = _U32.unpack_from(buf, start)
                 pos = start + 4
+                if count > (len(buf) - pos) // 5:  # each name takes at least 5 bytes
+                    raise CdrError(f'JointState claims {count} names in {len(buf)} bytes')
                 decoded = []
                 for _ in range(count):
                     name, pos = _string(buf, pos)

@@ -194,9 +194,14 @@ class StabilityMonitorNode(Node):
     def _on_wrench(self, contact: str, raw: bytes) -> None:
         self.activity = True
         try:
-            self.aligner.add_wrench(contact, decode_wrench_stamped(raw))
+            wrench = decode_wrench_stamped(raw)
+            if self.monitor is not None:
+                self.monitor.check_wrench(contact, wrench)
+            self.aligner.add_wrench(contact, wrench)
         except CdrError as err:
             self._problem(f'{contact} wrench message dropped: {err}')
+        except InputError as err:
+            self._problem(f'{contact} wrench dropped: {err}')
 
     def _on_joints(self, raw: bytes) -> None:
         monitor = self.monitor
@@ -243,7 +248,7 @@ class StabilityMonitorNode(Node):
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
         h = self.params.ground_height
         values = triple_values(criteria, h)[rows]  # (r, topics, 3)
-        defined = ~np.isnan(values).any(axis=2)
+        defined = np.isfinite(values).all(axis=2)
         stamps = criteria.stamp_ns[rows]
         data = self._encoder.triples(np.repeat(stamps, values.shape[1]),
                                      values.reshape(-1, 3))
