@@ -20,7 +20,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -40,12 +39,12 @@ os.environ.update({'ROS_DOMAIN_ID': DOMAIN, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LO
 import rclpy  # noqa: E402
 from geometry_msgs.msg import PointStamped, PolygonStamped, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from stability_monitor.core import RobotModel  # noqa: E402
 from stability_monitor.io import messages  # noqa: E402
+from stability_monitor.ros.spinner import BackgroundSpinner  # noqa: E402
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                  reliability=ReliabilityPolicy.RELIABLE)
@@ -93,15 +92,7 @@ class Driver:
         self.sent: dict[int, float] = {}
         self.latency: list[float] = []
         self.node.create_subscription(output_type, output, self._received, QOS, raw=True)
-        self.executor = EventsExecutor(context=self.node.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spinner = BackgroundSpinner(self.node)
 
     def _received(self, raw: bytes) -> None:
         now = time.perf_counter()
@@ -152,9 +143,7 @@ class Driver:
         return count
 
     def close(self) -> None:
-        self._running = False
-        self._thread.join(timeout=5)
-        self.executor.shutdown()
+        self.spinner.close()
         self.node.destroy_node()
 
 

@@ -16,7 +16,6 @@ import signal
 import struct
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,11 +117,11 @@ class _Monitoring:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import Vector3Stamped, WrenchStamped
         from nav_msgs.msg import Odometry
-        from rclpy.experimental import EventsExecutor
         from sensor_msgs.msg import JointState
 
         from .ros.node import OUTPUT_QOS
         from .ros.play import REPLAY_QOS
+        from .ros.spinner import BackgroundSpinner
 
         rclpy.init()
         self.node = rclpy.create_node('stability_monitor_demo')
@@ -144,15 +143,7 @@ class _Monitoring:
                 lambda raw, k=key: self.state.recovery.__setitem__(k, _triple(raw)),
                 OUTPUT_QOS, raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 10)
-        self.executor = EventsExecutor(context=self.node.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spinner = BackgroundSpinner(self.node)
 
     def _margin(self, key: str, raw: bytes) -> None:
         value = float(_triple(raw)[2])
@@ -172,9 +163,7 @@ class _Monitoring:
 
     def close(self) -> None:
         import rclpy
-        self._running = False
-        self._thread.join(timeout=5)
-        self.executor.shutdown()
+        self.spinner.close()
         self.node.destroy_node()
         rclpy.try_shutdown()
 

@@ -87,8 +87,9 @@ class Collector:
 
     def __init__(self, domain: int, topics: dict[str, Any]) -> None:
         import rclpy
-        from rclpy.experimental import EventsExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from stability_monitor.ros.spinner import BackgroundSpinner
 
         os.environ.update({k: v for k, v in ros_env(domain).items()
                            if k.startswith(('ROS_', 'RMW_'))})
@@ -102,23 +103,13 @@ class Collector:
             self.node.create_subscription(
                 msg_type, topic, lambda raw, t=topic: self.messages[t].append(raw), qos,
                 raw=True)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spinner = BackgroundSpinner(self.node)
 
     def publisher_count(self, topic: str) -> int:
         return int(self.node.count_publishers(topic))
 
     def close(self) -> None:
         import rclpy
-        self._running = False
-        self._thread.join(timeout=5)
-        self.executor.shutdown()
+        self.spinner.close()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
