@@ -66,11 +66,10 @@ def _view(state: LiveState, scenario: str) -> Any:
     from rich.text import Text
 
     header = Text.assemble(
-        ('stability_monitor demo  ', 'bold'), (f'scenario {scenario}  ', ''),
-        (f'phase: {state.phase or "-"}  ', 'bold cyan'),
-        f't = {state.sim_time:5.2f} s  x{state.factor:4.2f} real time  '
-        f'{state.received} outputs received')
-    margins = Table(title='signed margins (positive: inside the support polygon)',
+        ('stability_monitor demo  ', 'bold'), (f'{scenario}: ', ''),
+        (f'{state.phase or "-"}  ', 'bold cyan'),
+        f't = {state.sim_time:5.2f} s  x{state.factor:4.2f} real time')
+    margins = Table(title='signed margins [mm] (positive: inside the support polygon)',
                     expand=True)
     margins.add_column('point')
     margins.add_column('margin [mm]', justify='right')
@@ -85,7 +84,7 @@ def _view(state: LiveState, scenario: str) -> Any:
         width = 30
         filled = int(min(abs(value) / 0.15, 1.0) * width)
         bar = Text(('█' * filled).ljust(width), style='green' if value >= 0 else 'bold red')
-        margins.add_row(label, f'{value * 1000:+7.1f}', bar, _mm(state.worst.get(key)))
+        margins.add_row(label, _mm(value), bar, _mm(state.worst.get(key)))
     recovery = Table(title='recovery suggestions (ZRAM paper §V)', expand=True)
     recovery.add_column('strategy')
     recovery.add_column('x', justify='right')
@@ -106,7 +105,12 @@ def _view(state: LiveState, scenario: str) -> Any:
 
 
 def _mm(value: float | None) -> str:
-    return '-' if value is None else f'{value * 1000:+7.1f}'
+    """A margin [m] as mm for the view; beyond 10 m (a fall) it is shown as a bound."""
+    if value is None:
+        return '-'
+    if abs(value) >= 10.0:
+        return '< -10 m' if value < 0 else '> 10 m'
+    return f'{value * 1000:+7.1f}'
 
 
 class _Monitoring:
