@@ -181,8 +181,11 @@ class StabilityMonitorNode(Node):
             self.get_logger().warning(text)
 
     def _problem(self, text: str) -> None:
+        """Count and log (throttled) a dropped input; the status says so until good data."""
         self._errors[text] = self._errors.get(text, 0) + 1
         self._throttled(text, text)
+        if self._status[0] < WARN:
+            self._set_status((WARN, text))
 
     def _on_odometry(self, raw: bytes) -> None:
         self.activity = True
