@@ -105,6 +105,14 @@ class Collector:
                 raw=True)
         self.spinner = BackgroundSpinner(self.node)
 
+    def publisher(self, topic: str, msg_type: Any) -> Any:
+        """A reliable publisher on ``topic`` in the collector's context."""
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        return self.node.create_publisher(msg_type, topic, qos)
+
     def publisher_count(self, topic: str) -> int:
         return int(self.node.count_publishers(topic))
 

@@ -180,10 +180,15 @@ class StabilityMonitorNode(Node):
             self._last_log[key] = now
             self.get_logger().warning(text)
 
-    def _problem(self, text: str) -> None:
-        """Count and log (throttled) a dropped input; the status says so until good data."""
-        self._errors[text] = self._errors.get(text, 0) + 1
-        self._throttled(text, text)
+    def _problem(self, category: str, detail: object) -> None:
+        """Count and log (throttled per category) a dropped input or skipped sample.
+
+        The status says so until good data comes; the counters (one per category, so
+        varying details cannot grow them) go out with /diagnostics.
+        """
+        text = f'{category}: {detail}'
+        self._errors[category] = self._errors.get(category, 0) + 1
+        self._throttled(category, f'{text} ({self._errors[category]} so far)')
         if self._status[0] < WARN:
             self._set_status((WARN, text))
 
@@ -192,7 +197,7 @@ class StabilityMonitorNode(Node):
         try:
             self.aligner.add_odometry(decode_odometry(raw)[0])
         except CdrError as err:
-            self._problem(f'odometry message dropped: {err}')
+            self._problem('odometry message dropped', err)
 
     def _on_wrench(self, contact: str, raw: bytes) -> None:
         self.activity = True
@@ -202,9 +207,9 @@ class StabilityMonitorNode(Node):
                 self.monitor.check_wrench(contact, wrench)
             self.aligner.add_wrench(contact, wrench)
         except CdrError as err:
-            self._problem(f'{contact} wrench message dropped: {err}')
+            self._problem(f'{contact} wrench message dropped', err)
         except InputError as err:
-            self._problem(f'{contact} wrench dropped: {err}')
+            self._problem(f'{contact} wrench dropped', err)
 
     def _on_joints(self, raw: bytes) -> None:
         monitor = self.monitor
@@ -214,12 +219,12 @@ class StabilityMonitorNode(Node):
         try:
             joints = self._decode_joints(raw)
         except CdrError as err:
-            self._problem(f'joint_states message dropped: {err}')
+            self._problem('joint_states message dropped', err)
             return
         try:
             monitor.measure(self.aligner.sample(joints), self._batch)
         except InputError as err:
-            self._problem(f'sample skipped: {err}')
+            self._problem('sample skipped', err)
             self._set_status((ERROR, str(err)))
             return
         self._count += 1
