@@ -345,11 +345,10 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
     shift, shift_residual = solutions[:, 0], residuals[:, 0]
     change, change_residual = solutions[:, 1], residuals[:, 1]
 
-    # Nothing non-finite leaves: an overflow (e.g. f_z just above the threshold under a
-    # huge moment) is as undefined as a NaN.
-    for array in (zmp, zram_model, fri, cop, zram, cop_per_contact, capture, margins,
-                  vectors, step, shift, shift_residual, change, change_residual,
-                  hgdot_measured):
+    # Nothing non-finite leaves: an overflow (a division by f_z or |b|^2 just above its
+    # threshold) is as undefined as a NaN. Everything else is built from finite inputs
+    # (bounded by measure()) without division.
+    for array in (grounds, solutions, residuals, step, margins, vectors):
         array[np.isinf(array)] = np.nan
 
     flags = batch.flags[:n].copy()

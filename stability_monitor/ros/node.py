@@ -64,7 +64,7 @@ from ..outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, tripl
 #: rclpy's own parameters, not ours.
 _ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
 OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
