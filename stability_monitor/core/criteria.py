@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import convex_hull
+from .geometry import convex_hull, most_violated_edges, signed_margins_batch
 
 #: Points whose margin is computed, in output order (CSV ``<name>_margin``).
 MARGIN_POINTS = ('cop', 'zmp', 'fri', 'zram', 'gcom', 'cp')
@@ -178,55 +178,7 @@ def _polygons(batch: MeasuredBatch, n: int) -> tuple[np.ndarray, np.ndarray]:
     return polygon, counts
 
 
-def signed_margins_batch(points: np.ndarray, polygon: np.ndarray, counts: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray]:
-    """Signed margins of ``K`` points per row against each row's polygon.
-
-    Args:
-        points: (n, K, 2) [m]; NaN points give NaN.
-        polygon: (n, H + 1, 2) padded, closed polygons (see :class:`Criteria`).
-        counts: (n,) vertex counts; rows with fewer than 3 vertices count every point as
-            outside, rows with none give NaN.
-
-    Returns:
-        ``(margin (n, K), to_boundary (n, K, 2))``: positive inside; vector from the point
-        to its nearest boundary point. Padding edges have zero length: their nearest point
-        is a real vertex, and their inside test is neutral.
-    """
-    n, k = points.shape[:2]
-    if polygon.shape[1] < 2:
-        return np.full((n, k), np.nan), np.full((n, k, 2), np.nan)
-    start = polygon[:, None, :-1]  # (n, 1, H, 2)
-    edge = polygon[:, None, 1:] - start
-    ex, ey = edge[..., 0], edge[..., 1]  # (n, 1, H)
-    length2 = ex * ex + ey * ey
-    with np.errstate(divide='ignore', invalid='ignore'):
-        inverse = 1.0 / length2
-    inverse[~(length2 > 0.0)] = 0.0
-    rel = points[:, :, None, :] - start  # (n, K, H, 2)
-    rx, ry = rel[..., 0], rel[..., 1]
-    t = (rx * ex + ry * ey) * inverse
-    np.maximum(t, 0.0, out=t)
-    np.minimum(t, 1.0, out=t)
-    offset = edge * t[..., None] - rel  # from the point to the nearest point of each edge
-    dist2 = (offset * offset).sum(axis=-1)  # (n, K, H)
-    dist2[np.isnan(dist2)] = np.inf
-    best = dist2.argmin(axis=-1)  # (n, K)
-    flat = best + dist2.shape[-1] * np.arange(n * k).reshape(n, k)
-    to_boundary = offset.reshape(-1, 2)[flat.ravel()].reshape(n, k, 2)
-    distance = np.sqrt(dist2.ravel()[flat.ravel()]).reshape(n, k)
-    side = ex * ry - ey * rx
-    inside = ~(side < 0.0).any(axis=-1)
-    inside &= (counts >= 3)[:, None]
-    margin = np.where(inside, distance, -distance)
-    undefined = np.isnan(points).any(axis=-1)
-    undefined |= (counts == 0)[:, None]
-    margin[undefined] = np.nan
-    to_boundary[undefined] = np.nan
-    return margin, to_boundary
-
-
-def _solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Row-wise minimum-norm ``x`` with ``x × b = c`` and the residual ``|b·c| / |b|``."""
     b2 = (b * b).sum(axis=-1)
     with np.errstate(divide='ignore', invalid='ignore'):
@@ -235,9 +187,25 @@ def _solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _cross(b, c) * inverse[..., None], np.abs((b * c).sum(axis=-1)) * np.sqrt(inverse)
 
 
-def _step(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarray, counts: np.ndarray,
-          com: np.ndarray, force: np.ndarray, sigma: np.ndarray, h: float) -> np.ndarray:
-    """Strategy 1 (see :func:`.physics.step_to_capture`), row-wise."""
+def step_to_capture(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarray,
+                    counts: np.ndarray, com: np.ndarray, force: np.ndarray, sigma: np.ndarray,
+                    h: float) -> np.ndarray:
+    """Strategy 1, row-wise (derivation: :func:`.physics.step_to_capture`).
+
+    Args:
+        zram: (n, 2) ZRAM points [m].
+        zram_margin: (n,) their signed margins [m].
+        polygon: (n, H + 1, 2) padded, closed support polygons [m].
+        counts: (n,) vertex counts.
+        com: (n, 3) CoM [m].
+        force: (n, 3) support reaction R [N].
+        sigma: (n, 3) every other moment about G [N m].
+        h: Ground height [m].
+
+    Returns:
+        (n, 3) edge shifts ``d (k × e)``: zero where the ZRAM point is inside, NaN where
+        undefined.
+    """
     n = len(zram)
     step = np.zeros((n, 3))
     defined = np.isfinite(zram).all(axis=1) & (counts >= 3) & np.isfinite(force).all(axis=1)
@@ -248,10 +216,7 @@ def _step(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarray, counts
     start = polygon[rows, :-1]
     edge = polygon[rows, 1:] - start
     length = np.hypot(edge[..., 0], edge[..., 1])
-    rel = zram[rows][:, None, :] - start
-    outward = -(edge[..., 0] * rel[..., 1] - edge[..., 1] * rel[..., 0])
-    outward = np.where(length > 0.0, outward / np.where(length > 0.0, length, 1.0), -np.inf)
-    j = np.argmax(outward, axis=1)
+    j = most_violated_edges(zram[rows], polygon[rows])
     pick = np.arange(len(rows))
     e2 = edge[pick, j] / length[pick, j][:, None]
     e = np.column_stack([e2, np.zeros(len(rows))])
@@ -337,10 +302,10 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
     cop3[:, 2] = h
     com_to_cop = cop3 - com
     sigma = hgdot_measured - _cross(com_to_cop, support_force)
-    step = _step(zram, margins[:, 3], polygon, counts, com, support_force, sigma, h)
+    step = step_to_capture(zram, margins[:, 3], polygon, counts, com, support_force, sigma, h)
     step[~valid] = np.nan
     total_force[~valid] = np.nan
-    solutions, residuals = _solve_cross(np.stack([total_force, com_to_cop], axis=1),
+    solutions, residuals = solve_cross(np.stack([total_force, com_to_cop], axis=1),
                                         hgdot_measured[:, None, :])
     shift, shift_residual = solutions[:, 0], residuals[:, 0]
     change, change_residual = solutions[:, 1], residuals[:, 1]

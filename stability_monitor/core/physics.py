@@ -1,4 +1,7 @@
-"""The stability points and recovery strategies as pure functions of world-frame vectors.
+"""The stability points and recovery strategies for one instant, with their derivations.
+
+These scalar functions are thin wrappers over the batch code of :mod:`.criteria` that the
+monitor runs, so the tests that exercise them exercise production code.
 
 Conventions: world frame, z up, gravity ``(0, 0, -g)``, ground plane ``z = h``. A wrench is
 a force ``f`` [N] and a moment ``tau`` [N m] about a stated point. ``G`` is the CoM.
@@ -23,11 +26,10 @@ ZMP: with ``c = G`` the formula above becomes
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .geometry import most_violated_edge, signed_margins
+from . import criteria
+from .geometry import close_polygon, signed_margins_batch
 
 Z_AXIS = np.array([0.0, 0.0, 1.0])
 _ZERO3 = np.zeros(3)
@@ -41,48 +43,26 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def ground_point_of_wrench(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
-                           ground_height: float, *, min_normal_force: float = 1e-6
-                           ) -> np.ndarray:
-    """Ground point where a wrench's moment has no tangential component.
+                           ground_height: float) -> np.ndarray:
+    """Ground point where a wrench's moment has no tangential component (derivation above).
 
     Args:
         force: Force in world axes [N], shape (3,).
         moment: Moment about ``about`` in world axes [N m], shape (3,).
         about: Reference point in the world [m], shape (3,).
         ground_height: Height ``h`` of the ground plane [m].
-        min_normal_force: Below this ``|f_z|`` [N] the point is undefined.
 
     Returns:
         Point ``(x, y)`` on the ground [m], or NaN when ``|f_z|`` is too small.
     """
-    fx, fy, fz = force.tolist()
-    if not abs(fz) > min_normal_force:
-        return np.array([np.nan, np.nan])
-    cx, cy, cz = about.tolist()
-    mx, my, _ = moment.tolist()
-    dz = ground_height - cz
-    return np.array([cx + (dz * fx - my) / fz, cy + (dz * fy + mx) / fz])
+    points = criteria.ground_points(np.asarray(force)[None], np.asarray(moment)[None],
+                                    np.asarray(about)[None], ground_height)
+    return np.asarray(points[0])
 
 
 def zram_point(com_in_world: np.ndarray, force: np.ndarray, ground_height: float) -> np.ndarray:
     """ZRAM point (= CMP): ground point of the line through the CoM along ``force`` [m]."""
     return ground_point_of_wrench(force, _ZERO3, com_in_world, ground_height)
-
-
-def capture_point(com_in_world: np.ndarray, com_velocity_in_world: np.ndarray,
-                  gravity: float, ground_height: float) -> np.ndarray:
-    """Instantaneous capture point of the linear inverted pendulum [m].
-
-    ``xi = G + Gdot / omega`` on the ground, ``omega = sqrt(g / (G_z - h))``: the point where
-    the LIP comes to rest over its pivot (``x(t) -> xi`` with the pivot at ``xi``).
-    """
-    gx, gy, gz = com_in_world.tolist()
-    height = gz - ground_height
-    if not height > 1e-6:
-        return np.array([np.nan, np.nan])
-    vx, vy, _ = com_velocity_in_world.tolist()
-    scale = math.sqrt(height / gravity)  # 1 / omega
-    return np.array([gx + vx * scale, gy + vy * scale])
 
 
 def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
@@ -93,21 +73,17 @@ def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
     and is orthogonal to ``b``, hence of minimum norm.
 
     Returns:
-        ``(x, residual)`` where residual = ``(b·c)/|b|`` is the unsolvable component of
-        ``c`` along ``b`` (its norm); NaN when ``b`` is zero.
+        ``(x, residual)`` where residual = ``|b·c|/|b|`` is the unsolvable component of
+        ``c`` along ``b``; NaN when ``b`` is zero.
     """
-    b0, b1, b2_ = b.tolist()
-    c0, c1, c2 = c.tolist()
-    b2 = b0 * b0 + b1 * b1 + b2_ * b2_
-    if not b2 > 1e-18:
-        return np.full(3, np.nan), float('nan')
-    x = np.array([b1 * c2 - b2_ * c1, b2_ * c0 - b0 * c2, b0 * c1 - b1 * c0]) / b2
-    return x, abs(b0 * c0 + b1 * c1 + b2_ * c2) / math.sqrt(b2)
+    x, residual = criteria.solve_cross(np.asarray(b, dtype=float)[None],
+                                       np.asarray(c, dtype=float)[None])
+    return x[0], float(residual[0])
 
 
 def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.ndarray,
                     support_force: np.ndarray, other_moment_about_com: np.ndarray,
-                    ground_height: float, *, zram_margin: float | None = None) -> np.ndarray:
+                    ground_height: float) -> np.ndarray:
     """Strategy 1: edge shift ``d (k × e)`` that brings the ZRAM point into the polygon.
 
     The edge ``JK`` of the polygon that the ZRAM point ``A`` lies furthest beyond is moved
@@ -124,28 +100,19 @@ def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.n
         other_moment_about_com: ``sigma``: every other moment about ``G`` [N m] (non-support
             contacts, and the normal moment of the ground), shape (3,).
         ground_height: Ground height [m].
-        zram_margin: The ZRAM point's signed margin, when already known [m].
 
     Returns:
         The shift vector in the world [m], shape (3,): zero when the ZRAM point is inside.
     """
-    if not np.isfinite(zram_xy).all() or len(polygon) < 3:
-        return np.full(3, np.nan)
-    if zram_margin is None:
-        zram_margin = float(signed_margins(zram_xy[None, :], polygon)[0][0])
-    if zram_margin >= 0.0:
-        return np.zeros(3)
-    j = most_violated_edge(zram_xy, polygon)
-    start = np.array([*polygon[j], ground_height])
-    end = np.array([*polygon[(j + 1) % len(polygon)], ground_height])
-    e = (end - start) / math.hypot(*(end - start)[:2].tolist())
-    normal = np.array([-e[1], e[0], 0.0])  # k × e
-    denominator = float(e @ cross(normal, support_force))
-    if abs(denominator) < 1e-12:
-        return np.full(3, np.nan)
-    gj = start - com_in_world
-    d = -float(e @ (cross(gj, support_force) + other_moment_about_com)) / denominator
-    return d * normal
+    closed, counts = close_polygon(polygon)
+    zram = np.asarray(zram_xy, dtype=float)[None]
+    margin, _ = signed_margins_batch(zram[:, None, :], closed, counts)
+    step = criteria.step_to_capture(zram, margin[:, 0], closed, counts,
+                                    np.asarray(com_in_world, dtype=float)[None],
+                                    np.asarray(support_force, dtype=float)[None],
+                                    np.asarray(other_moment_about_com, dtype=float)[None],
+                                    ground_height)
+    return np.asarray(step[0])
 
 
 def com_shift(total_force: np.ndarray, hgdot: np.ndarray) -> tuple[np.ndarray, float]:
