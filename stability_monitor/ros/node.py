@@ -130,16 +130,6 @@ class StabilityMonitorNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
-        self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
-                                 SENSOR_QOS, raw=True)
-        if params.base.source == 'odometry':
-            self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
-                                     SENSOR_QOS, raw=True)
-        for contact in params.contacts:
-            self.create_subscription(
-                WrenchStamped, contact.wrench_topic,
-                lambda raw, name=contact.name: self._on_wrench(name, raw), SENSOR_QOS,
-                raw=True)
         if params.robot_description_file:
             self._start(RobotModel(self._urdf_path(params.robot_description_file)))
         else:
@@ -159,8 +149,29 @@ class StabilityMonitorNode(Node):
         return resolve_path(value, relative_to=share_path('config'))
 
     def _start(self, robot: RobotModel) -> None:
-        self.monitor = StabilityMonitor(robot, self.params)
+        """Build the monitor, then subscribe to the inputs.
+
+        Subscribing last means a publisher that waits for subscribers (``play --wait-for``)
+        starts when the node can use its data.
+        """
+        if self.monitor is not None:
+            self.get_logger().warning('robot_description received again: ignored (restart '
+                                      'the node to change the robot)')
+            return
+        params = self.params
+        self.monitor = StabilityMonitor(robot, params)
         self._batch = self.monitor.new_batch(MAX_BATCH)
+        if params.base.source == 'odometry':
+            self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
+                                     SENSOR_QOS, raw=True)
+        for contact in params.contacts:
+            self.create_subscription(
+                WrenchStamped, contact.wrench_topic,
+                lambda raw, name=contact.name: self._on_wrench(name, raw), SENSOR_QOS,
+                raw=True)
+        # joint_states last: once it is matched, everything a sample needs is.
+        self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
+                                 SENSOR_QOS, raw=True)
         self._status = (OK, 'running')
         self.get_logger().info(
             f'monitoring {len(robot.joint_names)} joints, {robot.mass:.1f} kg, contacts '

@@ -3,6 +3,8 @@
 For machines without ``ros2 bag``. Messages are published as the serialized bytes stored in
 the bag (no decode/encode), on their recorded topics and types, paced by their log times
 (scaled by ``rate``); ``/clock`` carries the log time for nodes with ``use_sim_time``.
+Latched topics (``/robot_description``, ``/tf_static``) are published once, first, with
+transient-local durability.
 """
 
 from __future__ import annotations
@@ -99,18 +101,25 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
                     publishers[connection.topic] = node.create_publisher(
                         message_class(connection.msgtype), connection.topic, qos)
             clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
+            # Latched topics go out first: a node may need the robot description before
+            # it subscribes to anything (and so before --wait-for can succeed).
+            latched = [c for c in reader.connections if c.topic in LATCHED_TOPICS]
+            count = 0
+            for connection, _, raw in reader.messages(connections=latched):
+                publishers[connection.topic].publish(bytes(raw))
+                count += 1
             if wait_for is not None:
                 deadline = time.monotonic() + wait_timeout
                 while node.count_subscribers(wait_for) == 0 and time.monotonic() < deadline:
                     time.sleep(0.01)
-                time.sleep(0.2)  # let the remaining topics match too
+                time.sleep(0.5)  # let the remaining topics match too
             if on_start is not None:
                 on_start()
-            count = 0
             start_wall = time.perf_counter()
             first: int | None = None
             last_clock = -1
-            for connection, log_time, raw in reader.messages():
+            streamed = [c for c in reader.connections if c.topic not in LATCHED_TOPICS]
+            for connection, log_time, raw in reader.messages(connections=streamed):
                 if first is None:
                     first = log_time
                 _sleep_until(start_wall + (log_time - first) * 1e-9 / rate)
