@@ -311,3 +311,33 @@ def test_time_jump_backwards_resets_the_filters(robot: RobotModel,
     assert np.isnan(results[3].zmp).all()  # accelerations unknown again after the reset
     assert np.isfinite(results[4].zmp).all()
     assert monitor.time_jumps == 1
+
+
+def test_duplicate_and_irregular_stamps(robot: RobotModel, monitor: StabilityMonitor) -> None:
+    """A repeated stamp is processed without disturbing the filters; irregular intervals
+    are differentiated with their own dt (a constant-acceleration swing stays exact)."""
+    rng = np.random.default_rng(5)
+    q0 = _standing(robot)
+    accel = np.zeros(robot.nv)
+    accel[6:] = 0.5 * rng.normal(size=robot.nv - 6)
+    stamps = np.cumsum(rng.integers(300_000, 2_500_000, size=40))  # 0.3 to 2.5 ms apart
+    stamps = np.insert(stamps, 20, stamps[19])  # one duplicate
+    results = []
+    for stamp in stamps:
+        t = stamp * 1e-9
+        q = pin.integrate(robot.model, q0, 0.5 * accel * t * t)
+        v = accel * t
+        v[:6] = 0.0
+        results.append(monitor.update(Sample(_joint_sample(robot, q, v, int(stamp)),
+                                             _odometry(q, v, int(stamp)), {})))
+    assert all(np.isfinite(r.zmp).all() for r in results[1:])
+    assert not any('time jumped' in m for r in results for _, m in r.diagnostics)
+    # Joint accelerations are constant: the differentiated model Hdot_G matches the exact
+    # one at the last sample, irregular dt and the duplicate notwithstanding.
+    last = results[-1]
+    t = stamps[-1] * 1e-9
+    q = pin.integrate(robot.model, q0, 0.5 * accel * t * t)
+    v = accel * t
+    v[:6] = 0.0
+    exact = monitor.evaluate(int(stamps[-1]), q, v, accel, [None, None], [True, True])
+    assert np.allclose(last.hgdot, exact.hgdot, rtol=1e-6, atol=1e-6)
