@@ -29,11 +29,6 @@ class Differentiator:
         self._last: np.ndarray | None = None
         self._estimate: np.ndarray | None = None
 
-    @property
-    def lag(self) -> float:
-        """Lag of the low-pass [s]; the backward difference adds half a sampling period."""
-        return self.tau
-
     def reset(self) -> None:
         """Forget the history (after a time jump)."""
         self._last = None

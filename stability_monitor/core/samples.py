@@ -96,17 +96,11 @@ class InputAligner:
     """
 
     def __init__(self, params: Params) -> None:
-        self._contact_of_topic = {c.wrench_topic: c.name for c in params.contacts}
         self._contacts = tuple(c.name for c in params.contacts)
         self._wrench_timeout_ns = round(params.wrench_timeout * 1e9)
         self._odometry_timeout_ns = round(params.odometry_timeout * 1e9)
         self._odometry: OdometrySample | None = None
         self._wrenches: dict[str, WrenchSample] = {}
-
-    def contact_of_topic(self, topic: str) -> str | None:
-        """Contact whose wrench topic is ``topic`` (leading ``/`` ignored), or None."""
-        return self._contact_of_topic.get(topic.lstrip('/'),
-                                          self._contact_of_topic.get(topic))
 
     def add_odometry(self, odometry: OdometrySample) -> None:
         """Remember the latest odometry."""
