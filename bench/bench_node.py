@@ -39,15 +39,12 @@ os.environ.update({'ROS_DOMAIN_ID': DOMAIN, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LO
 import rclpy  # noqa: E402
 from geometry_msgs.msg import PointStamped, PolygonStamped, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from stability_monitor.core import RobotModel  # noqa: E402
 from stability_monitor.io import messages  # noqa: E402
+from stability_monitor.ros.qos import STREAM_QOS as QOS  # noqa: E402
 from stability_monitor.ros.spinner import BackgroundSpinner  # noqa: E402
-
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                 reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _cpu_seconds(pid: int) -> float:

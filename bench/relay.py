@@ -15,7 +15,7 @@ from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 
 from stability_monitor.io.cdr import JointStateDecoder, StampedEncoder
-from stability_monitor.ros.node import OUTPUT_QOS, SENSOR_QOS
+from stability_monitor.ros.qos import SENSOR_QOS, STREAM_QOS
 
 
 def main() -> None:
@@ -23,7 +23,7 @@ def main() -> None:
     node = rclpy.create_node('relay')
     decode = JointStateDecoder()
     encoder = StampedEncoder('world')
-    publisher = node.create_publisher(PointStamped, '~/point', OUTPUT_QOS)
+    publisher = node.create_publisher(PointStamped, '~/point', STREAM_QOS)
 
     def relay(raw: bytes) -> None:
         sample = decode(raw)

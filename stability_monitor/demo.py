@@ -123,29 +123,28 @@ class _Monitoring:
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import JointState
 
-        from .ros.node import OUTPUT_QOS
-        from .ros.play import REPLAY_QOS
+        from .ros.qos import STREAM_QOS
         from .ros.spinner import BackgroundSpinner
 
         rclpy.init()
         self.node = rclpy.create_node('stability_monitor_demo')
         self.state = state
         self.joints = self.node.create_publisher(JointState, params.joint_states_topic,
-                                                 REPLAY_QOS)
+                                                 STREAM_QOS)
         self.odom = self.node.create_publisher(Odometry, params.base.odometry_topic,
-                                               REPLAY_QOS)
+                                               STREAM_QOS)
         self.wrenches = {c.name: self.node.create_publisher(WrenchStamped, c.wrench_topic,
-                                                            REPLAY_QOS)
+                                                            STREAM_QOS)
                          for c in params.contacts}
         for key, _ in VIEW_POINTS:
             self.node.create_subscription(
                 Vector3Stamped, f'{NODE_NAMESPACE}/{key}/margin',
-                lambda raw, k=key: self._margin(k, raw), OUTPUT_QOS, raw=True)
+                lambda raw, k=key: self._margin(k, raw), STREAM_QOS, raw=True)
         for key, *_ in RECOVERY:
             self.node.create_subscription(
                 Vector3Stamped, f'{NODE_NAMESPACE}/{key}',
                 lambda raw, k=key: self.state.recovery.__setitem__(k, _triple(raw)),
-                OUTPUT_QOS, raw=True)
+                STREAM_QOS, raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 10)
         self.spinner = BackgroundSpinner(self.node)
 

@@ -32,12 +32,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -60,19 +54,10 @@ from ..io.cdr import (
     decode_wrench_stamped,
 )
 from ..outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
+from .qos import LATCHED_QOS, SENSOR_QOS, STREAM_QOS
 
 #: rclpy's own parameters, not ours.
 _ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
-
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
-OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Most joint-state samples whose criteria are computed together when the node is behind.
 MAX_BATCH = 32
@@ -123,10 +108,10 @@ class StabilityMonitorNode(Node):
         params = self.params
 
         self._outputs = [(t, self.create_publisher(
-            PointStamped if t.msgtype == POINT else Vector3Stamped, f'~/{t.name}', OUTPUT_QOS))
+            PointStamped if t.msgtype == POINT else Vector3Stamped, f'~/{t.name}', STREAM_QOS))
             for t in TRIPLE_TOPICS]
         self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
-                                                  OUTPUT_QOS)
+                                                  STREAM_QOS)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
@@ -134,7 +119,7 @@ class StabilityMonitorNode(Node):
             self._start(RobotModel(self._urdf_path(params.robot_description_file)))
         else:
             self.create_subscription(String, 'robot_description', self._on_description,
-                                     DESCRIPTION_QOS)
+                                     LATCHED_QOS)
             self.get_logger().info('waiting for the URDF on robot_description')
         self.create_timer(1.0, self._publish_diagnostics)
 

@@ -16,19 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
 
 from ..core.errors import StabilityMonitorError
 from ..io.bag import TYPESTORE
+from .qos import LATCHED_QOS, STREAM_QOS
 
-REPLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Topics a late subscriber expects to find (``robot_state_publisher`` latches these).
 LATCHED_TOPICS = ('/robot_description', '/tf_static')
 
@@ -97,7 +91,7 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
             publishers = {}
             for connection in reader.connections:
                 if connection.topic not in publishers:
-                    qos = LATCHED_QOS if connection.topic in LATCHED_TOPICS else REPLAY_QOS
+                    qos = LATCHED_QOS if connection.topic in LATCHED_TOPICS else STREAM_QOS
                     publishers[connection.topic] = node.create_publisher(
                         message_class(connection.msgtype), connection.topic, qos)
             clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
