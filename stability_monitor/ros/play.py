@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
@@ -124,6 +125,11 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
                     last_clock = log_time
                 publishers[connection.topic].publish(bytes(raw))
                 count += 1
+            # Let the last messages reach their readers before the publishers go away:
+            # reliable readers acknowledge; best-effort ones get a moment for the send.
+            for publisher in publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=1.0))
+            time.sleep(0.2)
             return count
         finally:
             reader.close()
