@@ -18,7 +18,6 @@ import numpy as np
 from .core import (
     InputAligner,
     InputError,
-    InputMismatchError,
     JointStateSample,
     OdometrySample,
     Params,
@@ -117,8 +116,10 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             on it).
 
     Raises:
-        StabilityMonitorError: unreadable bag, missing topic, bad parameters or URDF, or
-            inputs that do not match the model (missing joints, unknown wrench frames).
+        StabilityMonitorError: unreadable or truncated bag, missing topic, bad parameters
+            or URDF. Inputs that do not fit (missing joints, a wrench in an unknown frame,
+            an undecodable message) do not raise: every joint-state message still gets
+            its row (empty where undefined) and the reason is counted in ``problems``.
     """
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -147,8 +148,22 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
 
         with writer if writer is not None else nullcontext():
             for event in bag.events():
+                if event.sample is None:  # undecodable message
+                    problems[event.error] += 1
+                    if event.kind == 'joints':  # still a row, at the time it was logged
+                        failed += 1
+                        batch.failed(event.log_time_ns)
+                        log_times.append(event.log_time_ns)
+                        if batch.size == batch.capacity:
+                            flush()
+                    continue
                 if event.kind == 'wrench':
                     assert isinstance(event.sample, WrenchSample)
+                    try:  # as the node: a wrench in an unknown frame is dropped on arrival
+                        monitor.check_wrench(event.contact, event.sample)
+                    except InputError as err:
+                        problems[f'{event.contact} wrench dropped: {err}'] += 1
+                        continue
                     aligner.add_wrench(event.contact, event.sample)
                     continue
                 if event.kind == 'odometry':
@@ -159,8 +174,6 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
                 assert isinstance(joints, JointStateSample)
                 try:
                     monitor.measure(aligner.sample(joints), batch)
-                except InputMismatchError:
-                    raise
                 except InputError as err:
                     problems[str(err)] += 1
                     failed += 1

@@ -40,6 +40,11 @@ def _analyze(args: argparse.Namespace) -> int:
         for path in (summary.csv, summary.bag, summary.plot):
             if path is not None:
                 print(f'wrote {path}')
+    if summary.samples and summary.failed == summary.samples:
+        reason, _ = summary.problems.most_common(1)[0]
+        print(f'{PROG} analyze: error: none of the {summary.samples} joint_states samples '
+              f'could be analysed ({reason}); the CSV has their empty rows', file=sys.stderr)
+        return 1
     return 0
 
 

@@ -78,7 +78,11 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
     top.set_ylabel('y [m] (world)')
     top.set_title('Top view: support polygons (grey) and point trajectories\n'
                   f'(dot: last; not drawn more than {FAR_OUTSIDE_M * 100:.0f} cm outside)')
-    top.legend(loc='best', fontsize=8)
+    if top.get_legend_handles_labels()[0]:
+        top.legend(loc='best', fontsize=8)
+    else:
+        top.text(0.5, 0.5, 'no sample could be analysed', transform=top.transAxes,
+                 ha='center', va='center', color='#d62728')
     top.grid(alpha=0.3)
 
     unstable = np.zeros(len(t), dtype=bool)
@@ -96,7 +100,8 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
     margins.set_ylim(floor * 1.05, None)
     margins.set_ylabel(f'signed margin [mm] (+ inside; clipped at {floor:.0f})')
     margins.set_title('Stability margins; shaded: ZRAM or FRI point outside the polygon')
-    margins.legend(loc='lower left', fontsize=8, ncol=3)
+    if margins.get_legend_handles_labels()[0]:
+        margins.legend(loc='lower left', fontsize=8, ncol=3)
     margins.grid(alpha=0.3)
 
     for axis, style in (('x', '-'), ('y', '--')):

@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 import yaml
 from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from helpers import PARAMS, URDF, configuration, place_frame, standing_joints
@@ -150,23 +151,90 @@ def test_error_missing_topic(tmp_path: Path) -> None:
     assert 'topic /odom (nav_msgs/msg/Odometry) is not in bag' in line
 
 
-def test_error_missing_joint(tmp_path: Path) -> None:
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_missing_joints_give_empty_rows_and_an_error(tmp_path: Path) -> None:
     bag = tmp_path / 'few_joints'
     robot = RobotModel(URDF)
     write_standing_bag(bag, joints=robot.joint_names[:-2])
-    code, line = _error_line(['analyze', str(bag), '--params', str(PARAMS),
-                              '--out', str(tmp_path / 'o')])
+    out = tmp_path / 'o'
+    code, line = _error_line(['analyze', str(bag), '--params', str(PARAMS), '--out', str(out)])
     assert code == 1
+    assert f'none of the {SAMPLES} joint_states samples could be analysed' in line
     assert 'joint_states lacks 2 model joint(s): right_shoulder_yaw, right_elbow' in line
+    rows = _rows(out / 'stability.csv')
+    assert len(rows) == SAMPLES  # no data lost: one (empty) row per sample
+    assert {row['level'] for row in rows} == {'2'}
+    assert {row['com_x'] for row in rows} == {''}
+    assert float(rows[5]['t']) == pytest.approx(10.005, abs=1e-9)
 
 
-def test_error_unknown_wrench_frame(tmp_path: Path) -> None:
+def test_unknown_wrench_frame_withholds_what_needs_that_wrench(tmp_path: Path) -> None:
+    """Like the node: the wrench is dropped on arrival, the foot's contact state is unknown,
+    so the support polygon, every margin, the FRI and the measured points are withheld;
+    the model quantities remain."""
     bag = tmp_path / 'bad_frame'
     write_standing_bag(bag, wrench_frame='left_ankle_sensor')
-    code, line = _error_line(['analyze', str(bag), '--params', str(PARAMS),
-                              '--out', str(tmp_path / 'o')])
-    assert code == 1
-    assert "in frame 'left_ankle_sensor', which is not in the URDF" in line
+    summary = analyze(bag, load_params(PARAMS), out_dir=tmp_path / 'o', write_plot=False)
+    assert summary.samples == SAMPLES and summary.failed == 0
+    dropped = ("left_foot wrench dropped: wrench of 'left_foot' is in frame "
+               "'left_ankle_sensor', which is not in the URDF")
+    assert summary.problems[dropped] == SAMPLES
+    rows = _rows(summary.csv)
+    assert len(rows) == SAMPLES
+    row = rows[100]
+    assert row['com_x'] and row['zmp_x'] and row['cp_x']
+    for empty in ('cop_x', 'zram_x', 'fri_x', 'hgdot_meas_x', 'zmp_margin', 'cp_margin',
+                  'gcom_margin', 'cop_left_foot_x'):
+        assert row[empty] == '', empty
+    assert row['cop_right_foot_x'] != ''
+    assert row['level'] == '1'
+    assert summary.bag is not None
+    with summary.bag.open('rb') as stream:
+        info = make_reader(stream).get_summary()
+    assert info is not None
+    counts = {info.channels[cid].topic: n
+              for cid, n in info.statistics.channel_message_counts.items()}
+    assert counts['/stability_monitor/zmp'] == SAMPLES - 1
+    assert '/stability_monitor/support_polygon' not in counts
+    assert '/stability_monitor/cop' not in counts
+
+
+def test_undecodable_messages_cost_only_themselves(tmp_path: Path) -> None:
+    """A corrupt joint_states message is an empty row at its log time; a corrupt wrench is
+    skipped; the rest of the bag is analysed as if they were not there."""
+    good = tmp_path / 'good'
+    write_standing_bag(good)
+    bad = tmp_path / 'bad'
+    corrupt_at = {'/joint_states': {150}, '/left_foot/wrench': {200}}
+    seen: dict[str, int] = {}
+    with AnyReader([good], default_typestore=TYPESTORE) as reader, \
+            Writer(bad, version=9) as writer:
+        conns = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE)
+                 for c in reader.connections}
+        for connection, log_time, raw in reader.messages():
+            k = seen.get(connection.topic, 0)
+            seen[connection.topic] = k + 1
+            if k in corrupt_at.get(connection.topic, ()):
+                raw = raw[:9]  # a name count, then nothing
+            writer.write(conns[connection.topic], log_time, raw)
+    params = load_params(PARAMS)
+    reference = analyze(good, params, out_dir=tmp_path / 'ref', write_bag=False,
+                        write_plot=False)
+    summary = analyze(bad, params, out_dir=tmp_path / 'o', write_bag=False, write_plot=False)
+    assert summary.samples == SAMPLES and summary.failed == 1
+    assert sum(n for reason, n in summary.problems.items()
+               if reason.startswith('cannot decode a ')) == 2
+    rows, expected = _rows(summary.csv), _rows(reference.csv)
+    assert rows[150]['level'] == '2' and rows[150]['com_x'] == ''
+    assert float(rows[150]['t']) == pytest.approx(10.150, abs=1e-9)  # its log time
+    assert rows[140] == expected[140]
+    # The left wrench of sample 200 was lost: sample 200 uses the one of 199 (1 ms old).
+    assert rows[199] == expected[199]
+    assert float(rows[300]['cop_x']) == pytest.approx(float(expected[300]['cop_x']), abs=1e-9)
 
 
 def test_error_bad_parameters_and_missing_bag(tmp_path: Path, standing_bag: Path) -> None:

@@ -27,6 +27,9 @@ ACCELERATION_UNKNOWN = 2
 NO_SUPPORT = 4
 FAILED = 8
 OUTSIDE = {'zram': 16, 'fri': 32, 'zmp': 64, 'cp': 128}
+#: A support contact's state is unknown (no wrench since the start or a reset): the
+#: support polygon, every margin and the FRI are undefined.
+CONTACT_UNKNOWN = 256
 
 #: Per-contact wrench states (:attr:`MeasuredBatch.wrench_state`).
 WRENCH_OK, WRENCH_MISSING, WRENCH_INVALID = 0, 1, 2
@@ -317,7 +320,7 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         array[np.isinf(array)] = np.nan
 
     flags = batch.flags[:n].copy()
-    flags[~any_support] |= NO_SUPPORT
+    flags[~any_support & (flags & CONTACT_UNKNOWN == 0)] |= NO_SUPPORT
     outside = margins[:, [MARGIN_POINTS.index(name) for name in OUTSIDE]] < 0.0
     flags |= (outside * np.array(list(OUTSIDE.values()))).sum(axis=1)
     return Criteria(

@@ -8,6 +8,7 @@ the sample's header stamp.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,6 +16,7 @@ import pinocchio as pin
 
 from .criteria import (
     ACCELERATION_UNKNOWN,
+    CONTACT_UNKNOWN,
     FAILED,
     MARGIN_POINTS,
     NO_SUPPORT,
@@ -155,49 +157,53 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
     return pin.SE3ToXYZQUAT(world_to_root), twist.vector
 
 
+def _diagnostics(criteria: Criteria, rows: slice, contacts: tuple[str, ...]
+                 ) -> Iterator[tuple[int, str, np.ndarray]]:
+    """Every diagnostic ``rows`` can carry: ``(level, message, which of the rows)``.
+
+    The one table behind :func:`describe` (one row, for ``/diagnostics``) and
+    :func:`summarize` (counts, for ``analyze``).
+    """
+    flags = criteria.flags[rows]
+    failed = flags & FAILED != 0
+    yield ERROR, 'sample could not be processed', failed
+    yield WARN, 'time jumped backwards: filters reset', flags & TIME_JUMP != 0
+    yield WARN, 'accelerations not known yet (first sample)', flags & ACCELERATION_UNKNOWN != 0
+    for k, name in enumerate(contacts):
+        state = criteria.wrench_state[rows, k]
+        yield WARN, f'{name}: wrench missing or stale', (state == WRENCH_MISSING) & ~failed
+        yield WARN, f'{name}: wrench holds NaN/Inf or absurd values', state == WRENCH_INVALID
+    yield (WARN, 'contact state unknown (no wrench since start or reset): support polygon '
+           'and margins undefined', flags & CONTACT_UNKNOWN != 0)
+    yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ~failed
+    for name, bit in OUTSIDE.items():
+        yield WARN, f'{name} outside the support polygon', flags & bit != 0
+
+
 def describe(criteria: Criteria, i: int, contacts: tuple[str, ...]) -> list[tuple[int, str]]:
     """The diagnostics of row ``i``: ``(level, message)`` pairs."""
-    flags = int(criteria.flags[i])
     out: list[tuple[int, str]] = []
-    if flags & FAILED:
-        out.append((ERROR, 'sample could not be processed'))
-    if flags & TIME_JUMP:
-        out.append((WARN, 'time jumped backwards: filters reset'))
-    if flags & ACCELERATION_UNKNOWN:
-        out.append((WARN, 'accelerations not known yet (first sample)'))
-    for name, state in zip(contacts, criteria.wrench_state[i], strict=True):
-        if state == WRENCH_MISSING:
-            out.append((WARN, f'{name}: wrench missing or stale'))
-        elif state == WRENCH_INVALID:
-            out.append((WARN, f'{name}: wrench holds NaN/Inf or absurd values'))
-    if flags & NO_SUPPORT and not flags & FAILED:
-        out.append((WARN, 'no support contact active'))
-    for name, bit in OUTSIDE.items():
-        if flags & bit:
-            margin = float(criteria.margins[i, MARGIN_POINTS.index(name)])
-            out.append((WARN, f'{name} outside the support polygon by {-margin * 1000:.0f} mm'))
+    for level, message, carried in _diagnostics(criteria, slice(i, i + 1), contacts):
+        if carried[0]:
+            point = message.split(' ', 1)[0]
+            detail = ''
+            if point in OUTSIDE:
+                margin = float(criteria.margins[i, MARGIN_POINTS.index(point)])
+                detail = f' by {-margin * 1000:.0f} mm'
+            out.append((level, message + detail))
     return out
 
 
 def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
-    """How many rows of ``criteria`` carry each diagnostic (vectorized :func:`describe`)."""
-    flags = criteria.flags
+    """How many rows of ``criteria`` carry each warning.
+
+    Failed rows are counted by their reasons where they fail, not here.
+    """
     counts: dict[str, int] = {}
-
-    def count(message: str, rows: np.ndarray) -> None:
-        n = int(np.count_nonzero(rows))
-        if n:
-            counts[message] = counts.get(message, 0) + n
-
-    count('time jumped backwards: filters reset', flags & TIME_JUMP)
-    count('accelerations not known yet (first sample)', flags & ACCELERATION_UNKNOWN)
-    for k, name in enumerate(contacts):
-        count(f'{name}: wrench missing or stale', criteria.wrench_state[:, k] == WRENCH_MISSING)
-        count(f'{name}: wrench holds NaN/Inf or absurd values',
-              criteria.wrench_state[:, k] == WRENCH_INVALID)
-    count('no support contact active', (flags & NO_SUPPORT) & ~(flags & FAILED))
-    for name, bit in OUTSIDE.items():
-        count(f'{name} outside the support polygon', flags & bit)
+    for level, message, carried in _diagnostics(criteria, slice(None), contacts):
+        n = int(np.count_nonzero(carried))
+        if n and level < ERROR:
+            counts[message] = n
     return counts
 
 
@@ -264,7 +270,7 @@ class StabilityMonitor:
         self._velocity_filter.reset()
         self._acceleration_filter.reset()
         for contact in self.contacts:
-            contact.detector.active = False
+            contact.detector.reset()
         self._last_stamp = None
         self._stance_anchor = None
 
@@ -431,6 +437,8 @@ class StabilityMonitor:
             if wrench is None:
                 active.append(contact.detector.active)
                 normal_force.append(float('nan'))
+                if not contact.detector.known and contact.params.support:
+                    flags |= CONTACT_UNKNOWN
                 continue
             relative = (data.oMf[contact.frame_id].rotation.T
                         @ data.oMf[contact.wrench_frames[wrench.frame]].rotation)
@@ -512,7 +520,7 @@ class StabilityMonitor:
         supporting = 0
         upright = True
         for contact, is_active in zip(self.contacts, active, strict=True):
-            if not (is_active and contact.params.support):
+            if not (is_active and contact.params.support) or flags & CONTACT_UNKNOWN:
                 continue
             placement = data.oMf[contact.frame_id]
             rotation = placement.rotation

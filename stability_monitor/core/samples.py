@@ -73,8 +73,8 @@ class Sample:
 
     Attributes:
         joints: The joint-state sample that defines the instant.
-        odometry: Latest odometry not older than ``odometry_timeout``, or None.
-        wrenches: Per contact name, the latest wrench not older than ``wrench_timeout``, or
+        odometry: Latest odometry stamped within ``odometry_timeout`` of the joints, or None.
+        wrenches: Per contact name, the latest wrench stamped within ``wrench_timeout``, or
             None when it is missing or stale.
     """
 
@@ -87,8 +87,10 @@ class InputAligner:
     """Keep the latest odometry and wrenches; pair them with each joint-state sample.
 
     An odometry or wrench sample is used for a joint-state sample at time ``t`` when its
-    header stamp is not older than ``t - timeout`` (a slightly newer stamp is accepted: the
-    sensors are not synchronised). Messages are fed in arrival order (live) or log order
+    header stamp is within ``timeout`` of ``t``, before or after (the sensors are not
+    synchronised, so a slightly newer stamp is fine; one far in the future is as unusable
+    as a stale one: after a bag loops, the last wrench before the loop is stamped up to the
+    bag's length after the first joint states of the next pass). Messages are fed in arrival order (live) or log order
     (bags), which is what makes the node and ``analyze`` agree.
 
     Args:
@@ -110,21 +112,16 @@ class InputAligner:
         """Remember the latest wrench of ``contact``."""
         self._wrenches[contact] = wrench
 
-    def reset(self) -> None:
-        """Forget everything (after a time jump backwards)."""
-        self._odometry = None
-        self._wrenches.clear()
-
     def sample(self, joints: JointStateSample) -> Sample:
         """The aligned sample for ``joints``."""
         t = joints.stamp_ns
         odometry = self._odometry
-        if odometry is not None and t - odometry.stamp_ns > self._odometry_timeout_ns:
+        if odometry is not None and abs(t - odometry.stamp_ns) > self._odometry_timeout_ns:
             odometry = None
         wrenches: dict[str, WrenchSample | None] = {}
         for name in self._contacts:
             wrench = self._wrenches.get(name)
-            if wrench is not None and t - wrench.stamp_ns > self._wrench_timeout_ns:
+            if wrench is not None and abs(t - wrench.stamp_ns) > self._wrench_timeout_ns:
                 wrench = None
             wrenches[name] = wrench
         return Sample(joints=joints, odometry=odometry, wrenches=wrenches)

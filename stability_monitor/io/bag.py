@@ -43,14 +43,16 @@ class InputEvent:
     Attributes:
         kind: ``joints``, ``odometry`` or ``wrench``.
         log_time_ns: Time the message was recorded [ns].
-        sample: The decoded sample.
+        sample: The decoded sample, or None when the message cannot be decoded.
         contact: For wrenches, the contact name.
+        error: Why the message cannot be decoded (``sample`` is None then).
     """
 
     kind: str
     log_time_ns: int
-    sample: JointStateSample | OdometrySample | WrenchSample
+    sample: JointStateSample | OdometrySample | WrenchSample | None
     contact: str = ''
+    error: str = ''
 
 
 class InputBag:
@@ -128,8 +130,11 @@ class InputBag:
     def events(self) -> Iterator[InputEvent]:
         """Every input message, decoded, in log order.
 
+        A message that cannot be decoded at all comes as an event without a sample (and the
+        reason in ``error``): one corrupt message must not cost the rest of the bag.
+
         Raises:
-            BagError: a message cannot be decoded at all, or the bag file is truncated.
+            BagError: the bag file is truncated or otherwise unreadable.
         """
         params = self.params
         joint_topic = absolute(params.joint_states_topic)
@@ -151,18 +156,22 @@ class InputBag:
                         yield InputEvent('wrench', log_time, decode_wrench_stamped(raw),
                                          contact_of[topic])
                 except CdrError:
-                    yield self._generic(connection.msgtype, topic, log_time, raw, contact_of)
+                    yield self._generic(connection.msgtype, topic, log_time, raw, contact_of,
+                                        joint_topic, odom_topic)
         except BagError:
             raise
         except Exception as err:  # truncated files surface as various rosbags/mcap errors
             raise BagError(f'cannot read bag {self.path}: {err}') from err
 
     def _generic(self, msgtype: str, topic: str, log_time: int, raw: bytes,
-                 contact_of: dict[str, str]) -> InputEvent:
+                 contact_of: dict[str, str], joint_topic: str, odom_topic: str) -> InputEvent:
         try:
             msg: Any = self.reader.deserialize(raw, msgtype)
-        except Exception as err:
-            raise BagError(f'cannot decode a {msgtype} message on {topic}: {err}') from err
+        except Exception as err:  # rosbags raises several unrelated types
+            kind = ('joints' if topic == joint_topic else
+                    'odometry' if topic == odom_topic else 'wrench')
+            return InputEvent(kind, log_time, None, contact_of.get(topic, ''),
+                              error=f'cannot decode a {msgtype} message on {topic}: {err}')
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if msgtype == JOINT_STATE:
             velocity = np.asarray(msg.velocity, dtype=float)
