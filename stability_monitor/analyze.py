@@ -49,6 +49,8 @@ class AnalysisSummary:
         bag: Path of ``stability.mcap``, or None.
         plot: Path of ``stability.png``, or None.
         seconds: Wall time of the analysis [s].
+        damage: For a bag cut short (a killed recorder), where it became unreadable; the
+            outputs then cover the part before it. Empty for an intact bag.
     """
 
     samples: int
@@ -59,6 +61,7 @@ class AnalysisSummary:
     bag: Path | None
     plot: Path | None
     seconds: float
+    damage: str = ''
 
 
 def load_robot(params: Params, urdf: str | None, bag: InputBag) -> RobotModel:
@@ -183,6 +186,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
                     flush()
             if batch.size:
                 flush()
+        damage = bag.damage
     csv = out_dir / 'stability.csv'
     table.write_csv(csv)
     plot = None
@@ -192,5 +196,5 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         plot_analysis(table, plot, title=f'{bag_path.name}')
     return AnalysisSummary(samples=len(table), failed=failed, problems=problems, table=table,
                            csv=csv, bag=writer.path if writer is not None else None, plot=plot,
-                           seconds=time.perf_counter() - started)
+                           seconds=time.perf_counter() - started, damage=damage)
 

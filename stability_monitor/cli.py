@@ -40,6 +40,13 @@ def _analyze(args: argparse.Namespace) -> int:
         for path in (summary.csv, summary.bag, summary.plot):
             if path is not None:
                 print(f'wrote {path}')
+    if summary.damage:
+        end = f' (up to t = {summary.table.stamps_ns[-1] * 1e-9:.3f} s)' if summary.samples \
+            else ''
+        print(f'{PROG} analyze: error: bag {args.bag} is damaged: {summary.damage}; the '
+              f'outputs cover the {summary.samples} joint_states samples before it{end}',
+              file=sys.stderr)
+        return 1
     if summary.samples and summary.failed == summary.samples:
         reason, _ = summary.problems.most_common(1)[0]
         print(f'{PROG} analyze: error: none of the {summary.samples} joint_states samples '

@@ -20,7 +20,7 @@ from stability_monitor.analyze import analyze
 from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
 from stability_monitor.io import messages
-from stability_monitor.io.bag import JOINT_STATE, ODOMETRY, TYPESTORE, WRENCH_STAMPED
+from stability_monitor.io.bag import JOINT_STATE, ODOMETRY, TYPESTORE, WRENCH_STAMPED, McapWriter
 from stability_monitor.outputs import TRIPLE_TOPICS
 
 SAMPLES = 400
@@ -179,14 +179,17 @@ def test_unknown_wrench_frame_withholds_what_needs_that_wrench(tmp_path: Path) -
     bag = tmp_path / 'bad_frame'
     write_standing_bag(bag, wrench_frame='left_ankle_sensor')
     summary = analyze(bag, load_params(PARAMS), out_dir=tmp_path / 'o', write_plot=False)
-    assert summary.samples == SAMPLES and summary.failed == 0
+    assert summary.samples == SAMPLES
+    assert summary.failed == 0
     dropped = ("left_foot wrench dropped: wrench of 'left_foot' is in frame "
                "'left_ankle_sensor', which is not in the URDF")
     assert summary.problems[dropped] == SAMPLES
     rows = _rows(summary.csv)
     assert len(rows) == SAMPLES
     row = rows[100]
-    assert row['com_x'] and row['zmp_x'] and row['cp_x']
+    assert row['com_x']
+    assert row['zmp_x']
+    assert row['cp_x']
     for empty in ('cop_x', 'zram_x', 'fri_x', 'hgdot_meas_x', 'zmp_margin', 'cp_margin',
                   'gcom_margin', 'cop_left_foot_x'):
         assert row[empty] == '', empty
@@ -218,18 +221,20 @@ def test_undecodable_messages_cost_only_themselves(tmp_path: Path) -> None:
         for connection, log_time, raw in reader.messages():
             k = seen.get(connection.topic, 0)
             seen[connection.topic] = k + 1
-            if k in corrupt_at.get(connection.topic, ()):
-                raw = raw[:9]  # a name count, then nothing
-            writer.write(conns[connection.topic], log_time, raw)
+            cut = k in corrupt_at.get(connection.topic, ())
+            writer.write(conns[connection.topic], log_time,
+                         raw[:9] if cut else raw)  # cut: a name count, then nothing
     params = load_params(PARAMS)
     reference = analyze(good, params, out_dir=tmp_path / 'ref', write_bag=False,
                         write_plot=False)
     summary = analyze(bad, params, out_dir=tmp_path / 'o', write_bag=False, write_plot=False)
-    assert summary.samples == SAMPLES and summary.failed == 1
+    assert summary.samples == SAMPLES
+    assert summary.failed == 1
     assert sum(n for reason, n in summary.problems.items()
                if reason.startswith('cannot decode a ')) == 2
     rows, expected = _rows(summary.csv), _rows(reference.csv)
-    assert rows[150]['level'] == '2' and rows[150]['com_x'] == ''
+    assert rows[150]['level'] == '2'
+    assert rows[150]['com_x'] == ''
     assert float(rows[150]['t']) == pytest.approx(10.150, abs=1e-9)  # its log time
     assert rows[140] == expected[140]
     # The left wrench of sample 200 was lost: sample 200 uses the one of 199 (1 ms old).
@@ -259,3 +264,47 @@ def test_error_bad_parameters_and_missing_bag(tmp_path: Path, standing_bag: Path
                               '--out', str(tmp_path / 'o')])
     assert code == 1
     assert 'cannot read bag' in line
+
+
+def _killed_recording(source: Path, target: Path, keep: float) -> Path:
+    """``source`` as a killed recorder leaves it: small chunks (as ``ros2 bag record``
+    writes them), no metadata.yaml, the file cut at ``keep`` of its length."""
+    target.mkdir()
+    mcap = target / f'{target.name}_0.mcap'
+    with AnyReader([source], default_typestore=TYPESTORE) as reader, \
+            McapWriter(mcap, chunk_size=16_384) as writer:
+        for connection, log_time, raw in reader.messages():
+            writer.write(connection.topic, connection.msgtype, log_time, raw)
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:int(len(data) * keep)])
+    return target
+
+
+def test_a_killed_recording_is_analysed_up_to_the_damage(standing_bag: Path,
+                                                         tmp_path: Path) -> None:
+    """The part before the cut gives the rows the intact bag gives; the CLI says where the
+    bag ends and exits 1."""
+    params = load_params(PARAMS)
+    reference = _rows(analyze(standing_bag, params, out_dir=tmp_path / 'ref',
+                              write_bag=False, write_plot=False).csv)
+    bag = _killed_recording(standing_bag, tmp_path / 'killed', keep=0.6)
+    summary = analyze(bag, params, out_dir=tmp_path / 'o', write_bag=False, write_plot=False)
+    assert 'killed_0.mcap is cut short or damaged at byte' in summary.damage
+    rows = _rows(summary.csv)
+    assert 100 < len(rows) < SAMPLES  # whole chunks up to the cut
+    assert rows == reference[:len(rows)]
+    out = tmp_path / 'cli'
+    code, line = _error_line(['analyze', str(bag), '--params', str(PARAMS), '--out', str(out),
+                              '--no-plot'])
+    assert code == 1
+    assert 'is damaged: killed_0.mcap is cut short or damaged at byte' in line
+    assert f'the outputs cover the {len(rows)} joint_states samples before it (up to t = ' \
+        in line
+    assert len(_rows(out / 'stability.csv')) == len(rows)
+    # Cut inside the first chunk: nothing to analyse, one line.
+    early = _killed_recording(standing_bag, tmp_path / 'early', keep=0.01)
+    code, line = _error_line(['analyze', str(early), '--params', str(PARAMS),
+                              '--out', str(tmp_path / 'o2')])
+    assert code == 1
+    assert 'cannot read bag' in line
+    assert 'with nothing readable before it' in line

@@ -90,8 +90,9 @@ class InputAligner:
     header stamp is within ``timeout`` of ``t``, before or after (the sensors are not
     synchronised, so a slightly newer stamp is fine; one far in the future is as unusable
     as a stale one: after a bag loops, the last wrench before the loop is stamped up to the
-    bag's length after the first joint states of the next pass). Messages are fed in arrival order (live) or log order
-    (bags), which is what makes the node and ``analyze`` agree.
+    bag's length after the first joint states of the next pass). Messages are fed in
+    arrival order (live) or log order (bags), which is what makes the node and ``analyze``
+    agree.
 
     Args:
         params: The monitor parameters (topics, timeouts).

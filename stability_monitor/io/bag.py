@@ -55,8 +55,120 @@ class InputEvent:
     error: str = ''
 
 
+@dataclass(frozen=True)
+class _Connection:
+    topic: str
+    msgtype: str
+    count: int
+
+
+class _Rosbags:
+    """A readable rosbag2 bag, through ``rosbags``' ``AnyReader`` (log order)."""
+
+    def __init__(self, bag_dir: Path) -> None:
+        self.reader = AnyReader([bag_dir], default_typestore=TYPESTORE)
+        self.reader.open()
+        self.connections = [_Connection(c.topic, c.msgtype, c.msgcount)
+                            for c in self.reader.connections]
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        chosen = [c for c in self.reader.connections if c.topic in topics]
+        for connection, log_time, raw in self.reader.messages(connections=chosen):
+            yield connection.topic, connection.msgtype, log_time, raw
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+class _SalvagedMcap:
+    """The intact part of MCAP files whose end is missing.
+
+    A recorder that was killed or lost power writes no summary (and maybe no
+    ``metadata.yaml``), and ``rosbags`` refuses such files. The records are read in file
+    order, as written (for ``ros2 bag record``: arrival order), up to the first damaged
+    one; a chunk cut short is lost as a whole. One pass at opening finds the connections
+    and counts the messages, :meth:`messages` makes a second.
+    """
+
+    def __init__(self, files: list[Path]) -> None:
+        self.files = files
+        self.damage = ''
+        counts: dict[tuple[str, str], int] = {}
+        for topic, msgtype, _, _ in self._records():
+            counts[topic, msgtype] = counts.get((topic, msgtype), 0) + 1
+        self.connections = [_Connection(t, m, n) for (t, m), n in counts.items()]
+
+    @staticmethod
+    def readable(files: list[Path]) -> bool:
+        """Whether the first file starts as an MCAP file should."""
+        from mcap.stream_reader import StreamReader
+
+        try:
+            with files[0].open('rb') as stream:
+                next(iter(StreamReader(stream).records))
+        except Exception:  # not MCAP at all: let the caller report rosbags' error
+            return False
+        return True
+
+    def _records(self, topics: set[str] | None = None
+                 ) -> Iterator[tuple[str, str, int, bytes]]:
+        from mcap.records import Channel, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        for path in self.files:
+            schemas: dict[int, str] = {}
+            channels: dict[int, tuple[str, str]] = {}
+            with path.open('rb') as stream:
+                try:
+                    for record in StreamReader(stream, validate_crcs=True).records:
+                        if isinstance(record, Message):
+                            topic, msgtype = channels[record.channel_id]
+                            if topics is None or topic in topics:
+                                yield topic, msgtype, record.log_time, record.data
+                        elif isinstance(record, Schema):
+                            schemas[record.id] = record.name
+                        elif isinstance(record, Channel):
+                            channels[record.id] = (record.topic,
+                                                   schemas.get(record.schema_id, ''))
+                except Exception as err:  # EndOfFile, a bad CRC, a half-written record
+                    reason = f'{type(err).__name__}{": " if str(err) else ""}{err}'
+                    self.damage = (f'{path.name} is cut short or damaged at byte '
+                                   f'{stream.tell():,} ({reason})')
+                    return  # whatever follows a damaged file is out of order anyway
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        yield from self._records(topics)
+
+    def close(self) -> None:
+        pass
+
+
+def _mcap_files(bag_dir: Path) -> list[Path]:
+    """The bag's MCAP files in recording order (``metadata.yaml`` order, else by split index)."""
+    metadata = bag_dir / 'metadata.yaml'
+    if metadata.exists():
+        try:
+            import yaml
+
+            info = yaml.safe_load(metadata.read_text())['rosbag2_bagfile_information']
+            files = [bag_dir / name for name in info['relative_file_paths']]
+            if all(f.suffix == '.mcap' and f.exists() for f in files):
+                return files
+        except Exception:  # a damaged metadata file: fall back to the folder listing
+            pass
+
+    def split_index(path: Path) -> tuple[int, str]:
+        tail = path.stem.rsplit('_', 1)[-1]
+        return (int(tail) if tail.isdigit() else -1, path.name)
+
+    return sorted(bag_dir.glob('*.mcap'), key=split_index)
+
+
 class InputBag:
     """The monitor's inputs in a bag, as a context manager.
+
+    A bag whose MCAP files lack their end (the recorder was killed) is read up to the
+    damage; :attr:`damage` then says where it stopped.
 
     Args:
         path: rosbag2 directory (or a single ``.mcap`` / ``.db3`` file inside one).
@@ -69,34 +181,49 @@ class InputBag:
     def __init__(self, path: Path, params: Params) -> None:
         self.path = path
         self.params = params
-        self._reader: AnyReader | None = None
+        self._source: _Rosbags | _SalvagedMcap | None = None
 
     def __enter__(self) -> InputBag:
         if not self.path.exists():
             raise BagError(f'bag not found: {self.path}')
         bag_dir = self.path.parent if self.path.is_file() else self.path
         try:
-            self._reader = AnyReader([bag_dir], default_typestore=TYPESTORE)
-            self._reader.open()
+            self._source = _Rosbags(bag_dir)
         except Exception as err:  # rosbags raises several unrelated types
-            raise BagError(f'cannot read bag {self.path}: {err}') from err
+            files = [self.path] if self.path.suffix == '.mcap' else _mcap_files(bag_dir)
+            if not files or not _SalvagedMcap.readable(files):
+                raise BagError(f'cannot read bag {self.path}: {err}') from err
+            self._source = _SalvagedMcap(files)
+            if not self._source.connections:
+                raise BagError(f'cannot read bag {self.path}: {err}; '
+                               f'{self._source.damage}, with nothing readable before it'
+                               ) from err
         self._check_topics()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._reader is not None:
-            self._reader.close()
+        if self._source is not None:
+            self._source.close()
 
     @property
-    def reader(self) -> AnyReader:
-        """The open reader."""
-        if self._reader is None:
+    def source(self) -> _Rosbags | _SalvagedMcap:
+        """The open bag."""
+        if self._source is None:
             raise RuntimeError('InputBag used outside its with-block')
-        return self._reader
+        return self._source
+
+    @property
+    def damage(self) -> str:
+        """Where a damaged bag stopped being readable ('' for an intact bag).
+
+        Known once :meth:`events` has run to its end.
+        """
+        source = self.source
+        return source.damage if isinstance(source, _SalvagedMcap) else ''
 
     def topics(self) -> dict[str, str]:
         """Topic name -> message type of every connection in the bag."""
-        return {c.topic: c.msgtype for c in self.reader.connections}
+        return {c.topic: c.msgtype for c in self.source.connections}
 
     def _check_topics(self) -> None:
         topics = self.topics()
@@ -108,23 +235,23 @@ class InputBag:
             name = absolute(topic)
             if name not in topics:
                 shown = ', '.join(sorted(topics)) or 'none'
-                raise BagError(f'topic {name} ({msgtype}) is not in bag {self.path} '
-                               f'(topics: {shown})')
+                damaged = f' (readable part only: {self.damage})' if self.damage else ''
+                raise BagError(f'topic {name} ({msgtype}) is not in bag {self.path}'
+                               f'{damaged} (topics: {shown})')
             if topics[name] != msgtype:
                 raise BagError(f'topic {name} has type {topics[name]}, expected {msgtype}')
 
     def count(self, topic: str) -> int:
         """Number of messages on ``topic``."""
         name = absolute(topic)
-        return sum(c.msgcount for c in self.reader.connections if c.topic == name)
+        return sum(c.count for c in self.source.connections if c.topic == name)
 
     def robot_description(self) -> str | None:
         """The last ``/robot_description`` string in the bag, if it holds one."""
-        connections = [c for c in self.reader.connections
-                       if c.topic == '/robot_description' and c.msgtype == STRING]
         text = None
-        for connection, _, raw in self.reader.messages(connections=connections):
-            text = str(self.reader.deserialize(raw, connection.msgtype).data)
+        for _, msgtype, _, raw in self.source.messages({'/robot_description'}):
+            if msgtype == STRING:
+                text = str(TYPESTORE.deserialize_cdr(raw, msgtype).data)
         return text
 
     def events(self) -> Iterator[InputEvent]:
@@ -134,19 +261,16 @@ class InputBag:
         reason in ``error``): one corrupt message must not cost the rest of the bag.
 
         Raises:
-            BagError: the bag file is truncated or otherwise unreadable.
+            BagError: the bag file is unreadable.
         """
         params = self.params
         joint_topic = absolute(params.joint_states_topic)
         odom_topic = absolute(params.base.odometry_topic)
         contact_of = {absolute(c.wrench_topic): c.name for c in params.contacts}
-        wanted = {joint_topic, odom_topic, *contact_of}
-        connections = [c for c in self.reader.connections if c.topic in wanted]
         decode_joints = JointStateDecoder()
-        reader = self.reader
         try:
-            for connection, log_time, raw in reader.messages(connections=connections):
-                topic = connection.topic
+            for topic, msgtype, log_time, raw in self.source.messages(
+                    {joint_topic, odom_topic, *contact_of}):
                 try:
                     if topic == joint_topic:
                         yield InputEvent('joints', log_time, decode_joints(raw))
@@ -156,39 +280,39 @@ class InputBag:
                         yield InputEvent('wrench', log_time, decode_wrench_stamped(raw),
                                          contact_of[topic])
                 except CdrError:
-                    yield self._generic(connection.msgtype, topic, log_time, raw, contact_of,
-                                        joint_topic, odom_topic)
-        except BagError:
-            raise
+                    yield _generic(msgtype, topic, log_time, raw, contact_of, joint_topic,
+                                   odom_topic)
         except Exception as err:  # truncated files surface as various rosbags/mcap errors
             raise BagError(f'cannot read bag {self.path}: {err}') from err
 
-    def _generic(self, msgtype: str, topic: str, log_time: int, raw: bytes,
-                 contact_of: dict[str, str], joint_topic: str, odom_topic: str) -> InputEvent:
-        try:
-            msg: Any = self.reader.deserialize(raw, msgtype)
-        except Exception as err:  # rosbags raises several unrelated types
-            kind = ('joints' if topic == joint_topic else
-                    'odometry' if topic == odom_topic else 'wrench')
-            return InputEvent(kind, log_time, None, contact_of.get(topic, ''),
-                              error=f'cannot decode a {msgtype} message on {topic}: {err}')
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if msgtype == JOINT_STATE:
-            velocity = np.asarray(msg.velocity, dtype=float)
-            return InputEvent('joints', log_time, JointStateSample(
-                stamp, tuple(msg.name), np.asarray(msg.position, dtype=float),
-                velocity if len(velocity) else None))
-        if msgtype == ODOMETRY:
-            p, o = msg.pose.pose.position, msg.pose.pose.orientation
-            t = msg.twist.twist
-            return InputEvent('odometry', log_time, OdometrySample(
-                stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]),
-                np.array([t.linear.x, t.linear.y, t.linear.z]),
-                np.array([t.angular.x, t.angular.y, t.angular.z])))
-        w = msg.wrench
-        return InputEvent('wrench', log_time, WrenchSample(
-            stamp, msg.header.frame_id, np.array([w.force.x, w.force.y, w.force.z]),
-            np.array([w.torque.x, w.torque.y, w.torque.z])), contact_of[topic])
+
+def _generic(msgtype: str, topic: str, log_time: int, raw: bytes, contact_of: dict[str, str],
+             joint_topic: str, odom_topic: str) -> InputEvent:
+    """Decode with ``rosbags``' generic deserialiser (for what the fast decoders refuse)."""
+    try:
+        msg: Any = TYPESTORE.deserialize_cdr(raw, msgtype)
+    except Exception as err:  # rosbags raises several unrelated types
+        kind = 'joints' if topic == joint_topic else 'odometry' if topic == odom_topic else \
+            'wrench'
+        return InputEvent(kind, log_time, None, contact_of.get(topic, ''),
+                          error=f'cannot decode a {msgtype} message on {topic}: {err}')
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    if msgtype == JOINT_STATE:
+        velocity = np.asarray(msg.velocity, dtype=float)
+        return InputEvent('joints', log_time, JointStateSample(
+            stamp, tuple(msg.name), np.asarray(msg.position, dtype=float),
+            velocity if len(velocity) else None))
+    if msgtype == ODOMETRY:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        t = msg.twist.twist
+        return InputEvent('odometry', log_time, OdometrySample(
+            stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]),
+            np.array([t.linear.x, t.linear.y, t.linear.z]),
+            np.array([t.angular.x, t.angular.y, t.angular.z])))
+    w = msg.wrench
+    return InputEvent('wrench', log_time, WrenchSample(
+        stamp, msg.header.frame_id, np.array([w.force.x, w.force.y, w.force.z]),
+        np.array([w.torque.x, w.torque.y, w.torque.z])), contact_of[topic])
 
 
 class McapWriter:
@@ -200,10 +324,12 @@ class McapWriter:
 
     Args:
         path: Output ``.mcap`` file.
+        chunk_size: Bytes of messages per compressed chunk.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, chunk_size: int = 1024 * 1024) -> None:
         self.path = path
+        self.chunk_size = chunk_size
         self._stream: Any = None
         self._writer: Any = None
         self._channels: dict[str, int] = {}
@@ -213,7 +339,7 @@ class McapWriter:
         from mcap.writer import Writer as _Writer
 
         self._stream = self.path.open('wb')
-        self._writer = _Writer(self._stream)
+        self._writer = _Writer(self._stream, chunk_size=self.chunk_size)
         self._writer.start(profile='ros2', library='stability_monitor')
         return self
 
