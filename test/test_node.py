@@ -17,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped
 from mcap.reader import make_reader
 
-from helpers import PARAMS
+from helpers import PARAMS, URDF
 from ros_helpers import Collector, new_domain, node_process, play_process
 from stability_monitor.analyze import NODE_NAMESPACE, analyze
 from stability_monitor.core import load_params
@@ -193,18 +193,43 @@ def test_urdf_from_topic_and_sim_time(live_run) -> None:
     assert names == {'stability_monitor: stability'}
 
 
-def test_bad_parameters_refuse_to_start(tmp_path: Path) -> None:
-    document = yaml.safe_load(PARAMS.read_text())
-    document['stability_monitor']['ros__parameters']['left_foot']['contact_force_treshold'] = 5.0
-    bad = tmp_path / 'bad.yaml'
-    bad.write_text(yaml.safe_dump(document))
-    node = node_process(bad, new_domain())
-    deadline = time.monotonic() + 30
-    while node.popen.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.1)
-    code = node.stop()
-    assert code == 1
-    lines = [line for line in node.output if line.strip()]
-    assert lines == ["stability_monitor: error: unknown parameter "
-                     "'left_foot.contact_force_treshold' (did you mean "
-                     "'left_foot.contact_force_threshold'?)"], node.text
+def test_bad_parameters_or_urdf_refuse_to_start(tmp_path: Path) -> None:
+    """Each mistake stops the node at start with exit 1 and one line naming it (all the
+    nodes start together: they never get as far as the graph)."""
+    broken = tmp_path / 'broken.urdf'
+    broken.write_text('<robot name="x"><link name="a"></robot>')
+    cases = {
+        'typo': ({'left_foot': {'contact_force_treshold': 5.0}},
+                 "stability_monitor: error: unknown parameter "
+                 "'left_foot.contact_force_treshold' (did you mean "
+                 "'left_foot.contact_force_threshold'?)"),
+        'no_file': ({'robot_description_file': str(tmp_path / 'absent.urdf')},
+                    'robot description file not found'),
+        'malformed': ({'robot_description_file': str(broken)}, 'cannot load URDF'),
+        'frame': ({'right_foot': {'frame': 'right_sole'}},
+                  "'right_foot.frame' 'right_sole' is not a frame"),
+    }
+    nodes = {}
+    for name, (change, _) in cases.items():
+        document = yaml.safe_load(PARAMS.read_text())
+        section = document['stability_monitor']['ros__parameters']
+        section['robot_description_file'] = str(URDF)  # the file is written elsewhere
+        for key, value in change.items():
+            if isinstance(value, dict):
+                section[key].update(value)
+            else:
+                section[key] = value
+        bad = tmp_path / f'{name}.yaml'
+        bad.write_text(yaml.safe_dump(document))
+        nodes[name] = node_process(bad, new_domain())
+    deadline = time.monotonic() + 60
+    for name, (_, expected) in cases.items():
+        node = nodes[name]
+        while node.popen.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        code = node.stop()
+        lines = [line for line in node.output if line.strip()]
+        assert code == 1, (name, node.text)
+        assert len(lines) == 1, (name, node.text)
+        assert lines[0].startswith('stability_monitor: error: '), (name, node.text)
+        assert expected in lines[0], (name, node.text)

@@ -59,8 +59,16 @@ def test_robot_size_and_frames() -> None:
         assert sensor.translation[2] > sole.translation[2] + 0.03
 
 
-def test_broken_urdfs_are_refused(tmp_path) -> None:
+def test_broken_urdfs_are_refused(tmp_path, capfd: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(ModelError, match='robot description file not found'):
         RobotModel(tmp_path / 'missing.urdf')
-    with pytest.raises(ModelError, match='cannot load URDF'):
+    with pytest.raises(ModelError, match='cannot load URDF.*parser: .*MISMATCHED_ELEMENT'):
         RobotModel('<robot name="x"><link name="a"></robot>')
+    dangling = tmp_path / 'dangling.urdf'
+    dangling.write_text('<robot name="x"><link name="a"/><joint name="j" type="revolute">'
+                        '<parent link="a"/><child link="nowhere"/><axis xyz="0 0 1"/>'
+                        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+    with pytest.raises(ModelError, match='cannot load URDF'):
+        RobotModel(dangling)
+    # What the C++ parser prints is folded into the message, not left on stderr.
+    assert capfd.readouterr().err == ''

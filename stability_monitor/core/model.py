@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +36,28 @@ class JointMap:
     unbounded: np.ndarray
 
 
+@contextmanager
+def _parser_messages() -> Iterator[list[str]]:
+    """Collect what the C++ URDF parser prints on file descriptor 2 while the block runs.
+
+    urdfdom writes its errors straight to stderr, which would put several raw lines in
+    front of our one-line refusal. The lines are handed to the caller after the block.
+    """
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines.extend(line.strip() for line in
+                         sink.read().decode(errors='replace').splitlines() if line.strip())
+
+
 class RobotModel:
     """A floating-base rigid-body model built from a URDF.
 
@@ -43,19 +70,21 @@ class RobotModel:
 
     def __init__(self, urdf: str | Path) -> None:
         text = str(urdf)
+        from_file = isinstance(urdf, Path) or not text.lstrip().startswith('<')
+        if from_file and not Path(text).is_file():
+            raise ModelError(f'robot description file not found: {text}')
         try:
-            if isinstance(urdf, Path) or not text.lstrip().startswith('<'):
-                path = Path(text)
-                if not path.is_file():
-                    raise ModelError(f'robot description file not found: {path}')
-                self.model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
-            else:
-                self.model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
-        except ModelError:
-            raise
+            with _parser_messages() as parser:
+                if from_file:
+                    self.model = pin.buildModelFromUrdf(text, pin.JointModelFreeFlyer())
+                else:
+                    self.model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
         except (RuntimeError, ValueError) as err:
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            raise ModelError(f'cannot load URDF: {first}') from err
+            detail = f' (parser: {parser[0].removeprefix("Error:").strip()})' if parser else ''
+            raise ModelError(f'cannot load URDF: {first}{detail}') from err
+        if parser:  # warnings about a model that loaded: pass them on
+            print('\n'.join(parser), file=sys.stderr)
         self.data = self.model.createData()
         self.mass = float(sum(inertia.mass for inertia in self.model.inertias))
         if self.mass <= 0.0:
