@@ -148,3 +148,126 @@ def test_malformed_content_is_reported_and_recovered_from(node, faults: list[str
     com = np.frombuffer(sinks[0].data[-1][-24:], dtype='<f8')
     assert np.isfinite(com).all()
     assert 0.3 < com[2] < 1.2
+
+
+class _Diagnostics:
+    """Stands in for the /diagnostics publisher: keeps (level, message, values)."""
+
+    def __init__(self) -> None:
+        self.published: list[tuple[int, str, dict[str, str]]] = []
+
+    def publish(self, array) -> None:
+        status = array.status[0]
+        self.published.append((status.level[0], status.message,
+                               {v.key: v.value for v in status.values}))
+
+
+def _fault(node, kind: str, stamp: int) -> list[tuple[str, bytes]]:
+    """The messages of one instant with one fault of ``kind``."""
+    robot = node.monitor.robot
+    names = robot.joint_names
+    position = np.array([STANDING.get(n, 0.0) for n in names])
+    velocity: np.ndarray | None = np.zeros(len(names))
+    frame, force = 'left_sole_link', np.array([0.0, 0.0, robot.mass * 9.81 / 2])
+    quaternion = np.array([0.0, 0.0, 0.0, 1.0])
+    joint_names = names
+    if kind == 'missing_joint':
+        joint_names, position, velocity = names[2:], position[2:], velocity[2:]
+    elif kind == 'empty':
+        joint_names, position, velocity = (), np.zeros(0), np.zeros(0)
+    elif kind == 'length_mismatch':
+        position = position[:-3]
+    elif kind == 'velocity_mismatch':
+        velocity = velocity[:4]
+    elif kind == 'nan_joint':
+        position[5] = np.nan
+    elif kind == 'inf_velocity':
+        velocity[1] = np.inf
+    elif kind == 'huge_joint':
+        position[0] = 1e9
+    elif kind == 'empty_frame':
+        frame = ''
+    elif kind == 'unknown_frame':
+        frame = 'left_ankle_sensor'
+    elif kind == 'nan_wrench':
+        force = np.array([np.nan, 0.0, 1.0])
+    elif kind == 'absurd_force':
+        force = force * 1e6
+    elif kind == 'bad_quaternion':
+        quaternion = np.array([0.0, 0.3, 0.0, 0.2])
+    elif kind == 'nan_odometry':
+        quaternion = np.array([0.0, 0.0, np.nan, 1.0])
+    messages_of = [
+        ('left', messages.wrench_stamped(stamp, frame, force, np.zeros(3))),
+        ('right', messages.wrench_stamped(stamp, 'right_sole_link',
+                                          np.array([0.0, 0.0, robot.mass * 9.81 / 2]),
+                                          np.zeros(3))),
+        ('odom', messages.odometry(stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
+                                   quaternion, np.zeros(3), np.zeros(3))),
+        ('joints', messages.joint_state(stamp, joint_names, position, velocity)),
+    ]
+    if kind == 'odometry_dropout':
+        messages_of = [m for m in messages_of if m[0] != 'odom']
+    return messages_of
+
+
+#: Fault -> (level it raises, text /diagnostics must carry, problem counter it raises).
+FAULTS = {
+    'missing_joint': (2, 'joint_states lacks 2 model joint(s): left_hip_yaw, left_hip_roll',
+                      'sample skipped'),
+    'empty': (2, 'joint_states lacks 23 model joint(s)', 'sample skipped'),
+    'length_mismatch': (2, 'joint_states has 23 names but 20 positions', 'sample skipped'),
+    'velocity_mismatch': (2, 'joint_states has 23 names but 4 velocities', 'sample skipped'),
+    'nan_joint': (2, 'joint_states positions holds NaN or Inf', 'sample skipped'),
+    'inf_velocity': (2, 'joint_states velocities holds NaN or Inf', 'sample skipped'),
+    'huge_joint': (2, 'joint_states positions beyond 10000: implausible', 'sample skipped'),
+    'empty_frame': (1, "wrench of 'left_foot' has an empty frame_id", 'left_foot wrench dropped'),
+    'unknown_frame': (1, "frame 'left_ankle_sensor', which is not in the URDF",
+                      'left_foot wrench dropped'),
+    'nan_wrench': (1, 'left_foot: wrench holds NaN/Inf or absurd values', None),
+    'absurd_force': (1, 'left_foot: wrench holds NaN/Inf or absurd values', None),
+    'bad_quaternion': (2, 'odometry orientation is not a unit quaternion', 'sample skipped'),
+    'nan_odometry': (2, 'odometry holds NaN or Inf', 'sample skipped'),
+    'odometry_dropout': (2, 'no odometry within odometry_timeout', 'sample skipped'),
+}
+
+
+@pytest.mark.parametrize('kind', list(FAULTS))
+def test_each_fault_is_named_in_diagnostics_then_cleared(node, kind: str) -> None:
+    """Good data, a fault, good data: /diagnostics goes to the fault's level naming its
+    cause (and counts it), nothing non-finite is published, and it is back to OK after."""
+    monitor_node, sinks = node
+    diagnostics = _Diagnostics()
+    saved = monitor_node._diagnostics_pub
+    monitor_node._diagnostics_pub = diagnostics
+    try:
+        base = 50_000_000_000 + list(FAULTS).index(kind) * 1_000_000_000
+        stamp = base
+        for _ in range(3):
+            stamp += 1_000_000
+            for which, raw in _fault(monitor_node, 'none', stamp):
+                _feed(monitor_node, which, raw)
+        level_before = monitor_node._status[0]
+        counted = dict(monitor_node._errors)
+        stamp += 100_000_000  # 100 ms on: the last odometry is stale for the dropout case
+        published = [len(s.data) for s in sinks]
+        for which, raw in _fault(monitor_node, kind, stamp):
+            _feed(monitor_node, which, raw)
+        level, text, category = FAULTS[kind]
+        raised = [d for d in diagnostics.published if d[0] == level]
+        assert raised, (kind, diagnostics.published)
+        assert any(text in message for _, message, _ in raised), (kind, diagnostics.published)
+        if category is not None:
+            assert monitor_node._errors.get(category, 0) == counted.get(category, 0) + 1
+            assert int(raised[-1][2][f'problem: {category}']) >= 1
+        for sink, before in zip(sinks, published, strict=True):
+            for data in sink.data[before:]:
+                assert np.isfinite(np.frombuffer(data[-24:], dtype='<f8')).all(), kind
+        for _ in range(3):
+            stamp += 1_000_000
+            for which, raw in _fault(monitor_node, 'none', stamp):
+                _feed(monitor_node, which, raw)
+        assert monitor_node._status[0] == level_before == 0, monitor_node._status
+        assert diagnostics.published[-1][0] == 0
+    finally:
+        monitor_node._diagnostics_pub = saved

@@ -62,7 +62,7 @@ def test_robot_size_and_frames() -> None:
 def test_broken_urdfs_are_refused(tmp_path, capfd: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(ModelError, match='robot description file not found'):
         RobotModel(tmp_path / 'missing.urdf')
-    with pytest.raises(ModelError, match='cannot load URDF.*parser: .*MISMATCHED_ELEMENT'):
+    with pytest.raises(ModelError, match=r'cannot load URDF.*parser: .*MISMATCHED_ELEMENT'):
         RobotModel('<robot name="x"><link name="a"></robot>')
     dangling = tmp_path / 'dangling.urdf'
     dangling.write_text('<robot name="x"><link name="a"/><joint name="j" type="revolute">'
