@@ -47,10 +47,18 @@ class SoakDriver(Driver):
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)
         self.transitions: list[tuple[float, int, str]] = []
+        self.counters: dict[str, str] = {}
+        self.outputs = 0
+        self.clean_at: dict[int, float] = {}  # clean stamp -> seconds since start
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 10)
+
+    def _received(self, raw: bytes) -> None:
+        self.outputs += 1
+        super()._received(raw)
 
     def _diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
+            self.counters = {kv.key: kv.value for kv in status.values}
             level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
             if not self.transitions or self.transitions[-1][1] != level:
                 self.transitions.append((time.perf_counter(), level, status.message[:90]))
@@ -117,11 +125,12 @@ class SoakDriver(Driver):
                 raw = raw[:12] + bytes([255]) * 8 + raw[20:]
             if not active and k > fault_until + 100:  # clear of a fault and its aftermath
                 self.sent[stamp] = time.perf_counter()
+                self.clean_at[stamp] = t
                 clean += 1
             self.joints.publish(raw)
             if k % int(rate) == 0:
                 memory.append((t, _rss_kib(pid)))
-        time.sleep(1.0)
+        time.sleep(2.5)  # the last outputs, and a /diagnostics (1 Hz) after them
         return count, clean, memory, faults
 
 
@@ -142,19 +151,31 @@ def main() -> None:
     driver = SoakDriver(urdf, frames, '/stability_monitor/com', PointStamped)
     try:
         driver.wait_for('/stability_monitor/com')
-        _, clean, memory, faults = driver.soak(args.minutes * 60.0, node.pid)
+        sent, clean, memory, faults = driver.soak(args.minutes * 60.0, node.pid)
     finally:
         node.send_signal(2)
         code = node.wait(timeout=20)
         driver.close()
         rclpy.try_shutdown()
     received = len(driver.latency)
+    lost = sorted(t for stamp, t in driver.clean_at.items() if stamp in driver.sent)
+    counters = driver.counters
+    arrived = int(counters.get('joint_states_received', -1))
+    published = int(counters.get('samples_published', -1))
     settled = [kib for t, kib in memory if t >= 30.0] or [kib for _, kib in memory]
     print(f'robot: {name}; {args.minutes:g} min at 1 kHz; {len(faults)} faults injected '
           f'({", ".join(sorted({f for _, f in faults}))})')
     print(f'node exit code after SIGINT: {code}')
     print(f'clean samples sent: {clean}, their outputs received: {received}, '
           f'drops outside fault windows: {clean - received}')
+    print(f'where: joint_states published {sent}, received by the node {arrived} '
+          f'(lost on the way in: {sent - arrived}); outputs published by the node '
+          f'{published}, received here {driver.outputs} (lost on the way out: '
+          f'{published - driver.outputs})')
+    if lost:
+        print('clean samples without output, at [s]:',
+              ', '.join(f'{t:.3f}' for t in lost[:30]), '...' if len(lost) > 30 else '')
+    print('node counters at its last diagnostics:', counters)
     print(f'memory (RSS): {memory[0][1] / 1024:.1f} MiB at start, '
           f'{settled[0] / 1024:.1f} MiB after 30 s, {memory[-1][1] / 1024:.1f} MiB at the end; '
           f'growth after warm-up {(memory[-1][1] - settled[0]) / 1024:+.2f} MiB')

@@ -151,36 +151,29 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
 
         with writer if writer is not None else nullcontext():
             for event in bag.events():
-                if event.sample is None:  # undecodable message
-                    problems[event.error] += 1
-                    if event.kind == 'joints':  # still a row, at the time it was logged
-                        failed += 1
-                        batch.failed(event.log_time_ns)
-                        log_times.append(event.log_time_ns)
-                        if batch.size == batch.capacity:
-                            flush()
-                    continue
-                if event.kind == 'wrench':
-                    assert isinstance(event.sample, WrenchSample)
-                    try:  # as the node: a wrench in an unknown frame is dropped on arrival
-                        monitor.check_wrench(event.contact, event.sample)
-                    except InputError as err:
-                        problems[f'{event.contact} wrench dropped: {err}'] += 1
-                        continue
-                    aligner.add_wrench(event.contact, event.sample)
-                    continue
-                if event.kind == 'odometry':
-                    assert isinstance(event.sample, OdometrySample)
-                    aligner.add_odometry(event.sample)
+                if event.kind != 'joints':
+                    if event.sample is None:  # undecodable
+                        problems[event.error] += 1
+                    elif isinstance(event.sample, WrenchSample):
+                        try:  # as the node: a wrench in an unknown frame is dropped on arrival
+                            monitor.check_wrench(event.contact, event.sample)
+                            aligner.add_wrench(event.contact, event.sample)
+                        except InputError as err:
+                            problems[f'{event.contact} wrench dropped: {err}'] += 1
+                    elif isinstance(event.sample, OdometrySample):
+                        aligner.add_odometry(event.sample)
                     continue
                 joints = event.sample
-                assert isinstance(joints, JointStateSample)
                 try:
+                    if not isinstance(joints, JointStateSample):  # undecodable
+                        raise InputError(event.error)
                     monitor.measure(aligner.sample(joints), batch)
                 except InputError as err:
                     problems[str(err)] += 1
                     failed += 1
-                    batch.failed(joints.stamp_ns)
+                    # Still a row: at its stamp, or when it was logged if unreadable.
+                    batch.failed(joints.stamp_ns if isinstance(joints, JointStateSample)
+                                 else event.log_time_ns)
                 log_times.append(event.log_time_ns)
                 if batch.size == batch.capacity:
                     flush()

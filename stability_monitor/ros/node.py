@@ -97,8 +97,9 @@ class StabilityMonitorNode(Node):
         self.monitor: StabilityMonitor | None = None
         self._decode_joints = JointStateDecoder()
         self._encoder = StampedEncoder(self.params.world_frame)
-        self._count = 0
-        self._processed = 0
+        self._arrived = 0  # joint_states messages received
+        self._count = 0  # of them, measured
+        self._processed = 0  # of those, published
         self._batch: MeasuredBatch | None = None
         self.activity = False
         self._errors: dict[str, int] = {}
@@ -176,17 +177,17 @@ class StabilityMonitorNode(Node):
             self._last_log[key] = now
             self.get_logger().warning(text)
 
-    def _problem(self, category: str, detail: object) -> None:
+    def _problem(self, category: str, detail: object, level: int = WARN) -> None:
         """Count and log (throttled per category) a dropped input or skipped sample.
 
-        The status says so until good data comes; the counters (one per category, so
-        varying details cannot grow them) go out with /diagnostics.
+        The status says so (at ``level``, unless it is already worse) until the next
+        published sample; the counters (one per category, so varying details cannot grow them) go out
+        with /diagnostics.
         """
-        text = f'{category}: {detail}'
         self._errors[category] = self._errors.get(category, 0) + 1
-        self._throttled(category, f'{text} ({self._errors[category]} so far)')
-        if self._status[0] < WARN:
-            self._set_status((WARN, text))
+        self._throttled(category, f'{category}: {detail} ({self._errors[category]} so far)')
+        if self._status[0] <= level:
+            self._set_status((level, f'{category}: {detail}'))
 
     def _on_odometry(self, raw: bytes) -> None:
         self.activity = True
@@ -212,6 +213,7 @@ class StabilityMonitorNode(Node):
         self.activity = True
         if monitor is None or self._batch is None:
             return
+        self._arrived += 1
         try:
             joints = self._decode_joints(raw)
         except CdrError as err:
@@ -220,8 +222,7 @@ class StabilityMonitorNode(Node):
         try:
             monitor.measure(self.aligner.sample(joints), self._batch)
         except InputError as err:
-            self._problem('sample skipped', err)
-            self._set_status((ERROR, str(err)))
+            self._problem('sample skipped', err, ERROR)
             return
         self._count += 1
         if self._batch.size == self._batch.capacity:
@@ -323,8 +324,9 @@ class StabilityMonitorNode(Node):
             level=bytes([level]), name=f'{self.get_name()}: stability',
             message=message[:500], hardware_id=self.get_name())
         status.values = [
-            KeyValue(key='samples_processed', value=str(self._processed)),
-            KeyValue(key='samples_received', value=str(self._count)),
+            KeyValue(key='joint_states_received', value=str(self._arrived)),
+            KeyValue(key='samples_measured', value=str(self._count)),
+            KeyValue(key='samples_published', value=str(self._processed)),
             *(KeyValue(key=f'problem: {k}', value=str(v))
               for k, v in sorted(self._errors.items(), key=lambda kv: -kv[1])[:10]),
         ]
