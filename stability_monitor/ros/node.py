@@ -181,8 +181,8 @@ class StabilityMonitorNode(Node):
         """Count and log (throttled per category) a dropped input or skipped sample.
 
         The status says so (at ``level``, unless it is already worse) until the next
-        published sample; the counters (one per category, so varying details cannot grow them) go out
-        with /diagnostics.
+        published sample; the counters (one per category, so varying details cannot grow
+        them) go out with /diagnostics.
         """
         self._errors[category] = self._errors.get(category, 0) + 1
         self._throttled(category, f'{category}: {detail} ({self._errors[category]} so far)')
