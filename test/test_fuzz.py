@@ -3,6 +3,8 @@ non-finite output, and correct results again once good data comes back."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -104,6 +106,9 @@ def test_corrupted_messages_never_raise(node, which: int, how: str, position: in
             assert np.isfinite(np.frombuffer(data[-24:], dtype='<f8')).all()
 
 
+_EXAMPLE_START = itertools.count(100_000_000_000, 100_000_000_000)  # [ns], 100 s apart
+
+
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.sampled_from(['nan_joint', 'huge_joint', 'short', 'extra_joint',
                                  'unknown_frame', 'absurd_force', 'bad_quaternion',
@@ -112,7 +117,7 @@ def test_malformed_content_is_reported_and_recovered_from(node, faults: list[str
     monitor_node, sinks = node
     robot = monitor_node.monitor.robot
     names = robot.joint_names
-    base = 2_000_000_000
+    base = next(_EXAMPLE_START)  # each example later than the last one's good data
     for step, fault in enumerate(faults):
         stamp = base + step * 1_000_000
         position = np.array([STANDING.get(n, 0.0) for n in names])
@@ -142,7 +147,7 @@ def test_malformed_content_is_reported_and_recovered_from(node, faults: list[str
     # Good data again: the node answers with correct, finite outputs.
     before = len(sinks[0].data)
     for k in range(5):
-        for kind, raw in _good(monitor_node, 10_000 + k):
+        for kind, raw in _good(monitor_node, (base - 1_000_000_000) // 1_000_000 + 50 + k):
             _feed(monitor_node, kind, raw)
     assert len(sinks[0].data) >= before + 4
     com = np.frombuffer(sinks[0].data[-1][-24:], dtype='<f8')

@@ -18,6 +18,7 @@ from helpers import (
     wrench_in_frame,
 )
 from stability_monitor.core import (
+    InputError,
     JointStateSample,
     OdometrySample,
     RobotModel,
@@ -301,7 +302,7 @@ def test_time_jump_backwards_resets_the_filters(robot: RobotModel,
                                                 monitor: StabilityMonitor) -> None:
     q = _standing(robot)
     v = np.zeros(robot.nv)
-    stamps = [5_000_000, 6_000_000, 7_000_000, 1_000_000, 2_000_000]
+    stamps = [5_000_000, 6_000_000, 7_000_000, 1_000_000 - 10**9, 2_000_000 - 10**9]
     results = [monitor.update(Sample(_joint_sample(robot, q, v, s), _odometry(q, v, s), {}))
                for s in stamps]
     assert np.isnan(results[0].zmp).all()
@@ -311,6 +312,35 @@ def test_time_jump_backwards_resets_the_filters(robot: RobotModel,
     assert np.isnan(results[3].zmp).all()  # accelerations unknown again after the reset
     assert np.isfinite(results[4].zmp).all()
     assert monitor.time_jumps == 1
+
+
+def test_a_late_message_is_skipped(robot: RobotModel, monitor: StabilityMonitor) -> None:
+    """A joint state a little older than the previous one (reordered in transport) is
+    skipped with the reason; the filters go on as if it had never come."""
+    rng = np.random.default_rng(8)
+    q0 = _standing(robot)
+    accel = np.zeros(robot.nv)
+    accel[6:] = 0.4 * rng.normal(size=robot.nv - 6)
+
+    def sample(stamp: int) -> Sample:
+        t = stamp * 1e-9
+        q = pin.integrate(robot.model, q0, 0.5 * accel * t * t)
+        v = accel * t
+        v[:6] = 0.0
+        return Sample(_joint_sample(robot, q, v, stamp), _odometry(q, v, stamp), {})
+
+    stamps = [k * 1_000_000 for k in range(1, 8)]
+    reference = StabilityMonitor(robot, monitor.params)
+    expected = [reference.update(sample(s)) for s in stamps]
+    results = [monitor.update(sample(s)) for s in stamps[:4]]
+    with pytest.raises(InputError, match=r'stamped 1\.5 ms before the previous one: out '
+                                         r'of order, skipped'):
+        monitor.update(sample(stamps[3] - 1_500_000))
+    results += [monitor.update(sample(s)) for s in stamps[4:]]
+    for got, want in zip(results, expected, strict=True):
+        assert np.array_equal(got.hgdot, want.hgdot, equal_nan=True)
+        assert np.array_equal(got.zmp, want.zmp, equal_nan=True)
+    assert monitor.time_jumps == 0
 
 
 def test_duplicate_and_irregular_stamps(robot: RobotModel, monitor: StabilityMonitor) -> None:

@@ -42,6 +42,10 @@ MAX_FORCE = 1e5  # [N]
 MAX_TORQUE = 1e5  # [N m]
 MAX_BASE_SPEED = 1e3  # [m/s, rad/s] and [m] for the position
 
+#: A joint state stamped at most this much before the previous one is a late (reordered)
+#: message and is skipped; further back, time jumped (a bag loop, a clock reset) [ns].
+MAX_REORDER_NS = 10_000_000
+
 __all__ = ['MARGIN_POINTS', 'StabilityMonitor', 'StabilityResult', 'describe', 'summarize']
 
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -361,11 +365,18 @@ class StabilityMonitor:
         stamp = joints.stamp_ns
         model, data = self.model, self.data
 
-        # Time: duplicates keep the filters, a jump backwards resets them.
+        # Time: duplicates keep the filters; a late message (a little before the previous
+        # one) is skipped, it would be differentiated with a negative dt; a jump further
+        # back resets the filters.
         dt = 0.0
-        jumped = self._last_stamp is not None and stamp < self._last_stamp
-        if self._last_stamp is not None and not jumped:
-            dt = (stamp - self._last_stamp) * 1e-9
+        jumped = False
+        if self._last_stamp is not None:
+            behind = self._last_stamp - stamp
+            if 0 < behind <= MAX_REORDER_NS:
+                raise InputError(f'joint_states stamped {behind * 1e-6:.3g} ms before the '
+                                 'previous one: out of order, skipped')
+            jumped = behind > 0
+            dt = 0.0 if jumped else -behind * 1e-9
 
         # Joints.
         position = joints.position
