@@ -16,6 +16,8 @@ $(STAMP): setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
+	@echo 'compiling the criteria kernel (numba, once: about 15 s)'
+	$(PY) -c 'from stability_monitor.core.criteria import warm_up; warm_up()'
 	touch $(STAMP)
 
 venv: $(STAMP)

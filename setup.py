@@ -34,6 +34,7 @@ setup(
         'setuptools',
         'numpy>=1.24',
         'scipy>=1.10',
+        'numba>=0.59',
         'pin>=3.0',
         'pyyaml>=6.0',
         'rosbags>=0.10',

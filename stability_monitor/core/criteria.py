@@ -1,13 +1,13 @@
-"""Every stability criterion, vectorized over a batch of measured instants.
+"""Every stability criterion for a batch of measured instants.
 
 :class:`MeasuredBatch` holds what the per-sample, stateful part of the monitor measured
 (kinematics, Pinocchio's centroidal quantities, wrenches in the world, active soles);
 :func:`compute_criteria` turns it into the points, margins and recovery strategies of
-SPEC.md with array operations only. The live node runs batches of one sample, ``analyze``
-batches of thousands: the same code, elementwise, so both give the same numbers.
+SPEC.md. The live node runs batches of one sample, ``analyze`` batches of thousands: the
+same compiled row kernel (:mod:`.kernels`), so both give the same numbers.
 
-Formulas and their derivations are in :mod:`.physics` (the scalar reference versions);
-the tests check both against independent computations.
+Formulas and their derivations are in :mod:`.physics` (whose functions call the same
+kernels); the tests check them against independent computations.
 """
 
 from __future__ import annotations
@@ -16,26 +16,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import convex_hull, most_violated_edges, signed_margins_batch
+from . import kernels
+from .kernels import (
+    ACCELERATION_UNKNOWN,
+    CONTACT_UNKNOWN,
+    FAILED,
+    MARGIN_POINTS,
+    MIN_NORMAL_FORCE,
+    NO_SUPPORT,
+    OUTSIDE,
+    TIME_JUMP,
+)
 
-#: Points whose margin is computed, in output order (CSV ``<name>_margin``).
-MARGIN_POINTS = ('cop', 'zmp', 'fri', 'zram', 'gcom', 'cp')
-
-#: Diagnostic flags (bits of :attr:`MeasuredBatch.flags` and :attr:`Criteria.flags`).
-TIME_JUMP = 1
-ACCELERATION_UNKNOWN = 2
-NO_SUPPORT = 4
-FAILED = 8
-OUTSIDE = {'zram': 16, 'fri': 32, 'zmp': 64, 'cp': 128}
-#: A support contact's state is unknown (no wrench since the start or a reset): the
-#: support polygon, every margin and the FRI are undefined.
-CONTACT_UNKNOWN = 256
+__all__ = ['ACCELERATION_UNKNOWN', 'CONTACT_UNKNOWN', 'FAILED', 'MARGIN_POINTS',
+           'MIN_NORMAL_FORCE', 'NO_SUPPORT', 'OUTSIDE', 'TIME_JUMP', 'WRENCH_INVALID',
+           'WRENCH_MISSING', 'WRENCH_OK', 'Criteria', 'MeasuredBatch', 'compute_criteria',
+           'ground_points', 'solve_cross', 'step_to_capture', 'warm_up']
 
 #: Per-contact wrench states (:attr:`MeasuredBatch.wrench_state`).
 WRENCH_OK, WRENCH_MISSING, WRENCH_INVALID = 0, 1, 2
-
-#: Below this normal force [N] a ground point is undefined.
-MIN_NORMAL_FORCE = 1e-6
 
 
 class MeasuredBatch:
@@ -126,68 +125,28 @@ class Criteria:
         return len(self.stamp_ns)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays (``np.cross`` is slow on small arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.asarray((a * b).sum(axis=-1))
-
-
 def ground_points(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
                   ground_height: float) -> np.ndarray:
-    """Ground point of each wrench (force, moment about ``about``); see physics.py.
+    """Ground point of each wrench (force, moment about ``about``), (..., 3) arrays.
 
     ``p_x = c_x + (dz f_x - tau_y) / f_z``, ``p_y = c_y + (dz f_y + tau_x) / f_z``,
     ``dz = h - c_z``; NaN where ``|f_z|`` is below :data:`MIN_NORMAL_FORCE`.
     """
-    fz = force[..., 2]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        inverse = 1.0 / fz
-    inverse[~(np.abs(fz) > MIN_NORMAL_FORCE)] = np.nan
-    dz = ground_height - about[..., 2]
-    out = np.empty((*force.shape[:-1], 2))
-    out[..., 0] = about[..., 0] + (dz * force[..., 0] - moment[..., 1]) * inverse
-    out[..., 1] = about[..., 1] + (dz * force[..., 1] + moment[..., 0]) * inverse
-    return out
-
-
-def _polygons(batch: MeasuredBatch, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Support polygons, padded and closed: ``(n, H + 1, 2)`` and vertex counts ``(n,)``."""
-    hulls: list[np.ndarray] = []
-    for i in range(n):
-        count = int(batch.sole_count[i])
-        vertices = batch.sole_xy[i, :count]
-        if count == 0:
-            hulls.append(vertices)
-        elif batch.single_sole[i]:
-            hulls.append(vertices)  # one sole: already a convex, counter-clockwise polygon
-        else:
-            hulls.append(convex_hull(vertices))
-    width = max((len(h) for h in hulls), default=0) + 1
-    polygon = np.full((n, width, 2), np.nan)
-    counts = np.zeros(n, dtype=np.int64)
-    for i, hull in enumerate(hulls):
-        m = len(hull)
-        counts[i] = m
-        if m:
-            polygon[i, :m] = hull
-            polygon[i, m:] = hull[0]
-    return polygon, counts
+    shape = np.broadcast_shapes(np.shape(force), np.shape(moment), np.shape(about))
+    f, m, c = (np.ascontiguousarray(np.broadcast_to(x, shape), dtype=float).reshape(-1, 3)
+               for x in (force, moment, about))
+    out = np.empty((len(f), 2))
+    kernels.ground_points_rows(f, m, c, float(ground_height), out)
+    return out.reshape(*shape[:-1], 2)
 
 
 def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Row-wise minimum-norm ``x`` with ``x × b = c`` and the residual ``|b·c| / |b|``."""
-    b2 = (b * b).sum(axis=-1)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        inverse = 1.0 / b2
-    inverse[~(b2 > 1e-18)] = np.nan
-    return _cross(b, c) * inverse[..., None], np.abs((b * c).sum(axis=-1)) * np.sqrt(inverse)
+    b = np.ascontiguousarray(b, dtype=float).reshape(-1, 3)
+    c = np.ascontiguousarray(c, dtype=float).reshape(-1, 3)
+    x = np.empty_like(b)
+    residual = np.array([kernels.solve_cross(b[i], c[i], x[i]) for i in range(len(b))])
+    return x, residual
 
 
 def step_to_capture(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarray,
@@ -209,33 +168,27 @@ def step_to_capture(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarr
         (n, 3) edge shifts ``d (k × e)``: zero where the ZRAM point is inside, NaN where
         undefined.
     """
-    n = len(zram)
-    step = np.zeros((n, 3))
-    defined = np.isfinite(zram).all(axis=1) & (counts >= 3) & np.isfinite(force).all(axis=1)
-    step[~defined] = np.nan
-    rows = np.flatnonzero(defined & (zram_margin < 0.0))
-    if len(rows) == 0:
-        return step
-    start = polygon[rows, :-1]
-    edge = polygon[rows, 1:] - start
-    length = np.hypot(edge[..., 0], edge[..., 1])
-    j = most_violated_edges(zram[rows], polygon[rows])
-    pick = np.arange(len(rows))
-    e2 = edge[pick, j] / length[pick, j][:, None]
-    e = np.column_stack([e2, np.zeros(len(rows))])
-    normal = np.column_stack([-e2[:, 1], e2[:, 0], np.zeros(len(rows))])  # k × e
-    corner = np.column_stack([start[pick, j], np.full(len(rows), h)])
-    denominator = _dot(e, _cross(normal, force[rows]))
-    numerator = -_dot(e, _cross(corner - com[rows], force[rows]) + sigma[rows])
-    ok = np.abs(denominator) > 1e-12
-    d = np.where(ok, numerator / np.where(ok, denominator, 1.0), np.nan)
-    step[rows] = d[:, None] * normal
+    polygon = np.ascontiguousarray(polygon, dtype=float)
+    com, force, sigma = (np.ascontiguousarray(x, dtype=float) for x in (com, force, sigma))
+    step = np.empty((len(zram), 3))
+    for i in range(len(zram)):
+        kernels.step_to_capture(float(zram[i, 0]), float(zram[i, 1]), float(zram_margin[i]),
+                                polygon[i], int(counts[i]), com[i], force[i], sigma[i],
+                                float(h), step[i])
     return step
 
 
 def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
                      ground_height: float, support: np.ndarray) -> Criteria:
     """Every criterion for the ``batch.size`` rows of ``batch``.
+
+    Per row (:func:`.kernels.criteria_rows`): the measured wrenches' moments about ``G``
+    (ZRAM paper Eq. 5) and the support reaction; the ground points (measured CoP and
+    ZRAM, model ZMP and ZRAM from ``R = m a_G - m g_vec`` with moment ``Hdot_G``, FRI from
+    the stance-fixed reconstruction, each contact's own CoP, ground CoM, capture point);
+    the support polygon and the signed margin of each point; the recovery strategies from
+    the measured wrenches with ``P`` the measured CoP. Nothing non-finite comes out: an
+    overflow is as undefined as a NaN.
 
     Args:
         batch: The measured instants.
@@ -244,93 +197,52 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         ground_height: Ground height ``h`` [m].
         support: (C,) whether each contact counts in the support polygon.
     """
-    n, h = batch.size, ground_height
-    active = batch.active[:n]
-    com = batch.com[:n]
-    force = batch.force[:n]
-    torque = batch.torque[:n]
-    origin = batch.origin[:n]
-    weight = np.array([0.0, 0.0, mass * gravity])
-
-    # Measured wrenches: moments about G (ZRAM paper Eq. 5) and the support reaction.
-    measured = ~np.isnan(force).any(axis=-1)  # (n, C)
-    all_measured = measured.all(axis=1)
-    moment_at_com = torque + _cross(origin - com[:, None, :], force)
-    zeroed_force = np.where(measured[..., None], force, 0.0)
-    zeroed_moment = np.where(measured[..., None], moment_at_com, 0.0)
-    support_rows = active & support[None, :]
-    support_force = zeroed_force[:, support].sum(axis=1)
-    support_moment = zeroed_moment[:, support].sum(axis=1)
-    total_force = zeroed_force.sum(axis=1)
-    hgdot_measured = zeroed_moment.sum(axis=1)
-    hgdot_measured[~all_measured] = np.nan
-    any_support = support_rows.any(axis=1)
-    valid = all_measured & any_support
-
-    # Every ground point in one go: model ZMP and ZRAM (R = m a_G - m g_vec, moment
-    # Hdot_G about G), FRI (the stance-fixed reconstruction), measured CoP and ZRAM, and
-    # each contact's own CoP.
-    dhg = batch.dhg[:n]
-    model_reaction = dhg[:, :3] + weight
-    hgdot = dhg[:, 3:]
-    fri_wrench = batch.fri_wrench[:n]
-    zero = np.zeros((n, 3))
-    c = force.shape[1]
-    forces = np.concatenate([np.stack([model_reaction, model_reaction, fri_wrench[:, :3],
-                                       support_force, support_force], axis=1), force], axis=1)
-    moments = np.concatenate([np.stack([hgdot, zero, fri_wrench[:, 3:6], support_moment,
-                                        zero], axis=1), torque], axis=1)
-    abouts = np.concatenate([np.stack([com, com, fri_wrench[:, 6:], com, com], axis=1),
-                             origin], axis=1)
-    grounds = ground_points(forces, moments, abouts, h)  # (n, 5 + C, 2)
-    zmp, zram_model, fri = grounds[:, 0], grounds[:, 1], grounds[:, 2]
-    cop, zram = grounds[:, 3], grounds[:, 4]
-    cop[~valid] = np.nan
-    zram[~valid] = np.nan
-    cop_per_contact = grounds[:, 5:5 + c]
-    cop_per_contact[~(support_rows & measured)] = np.nan
-
-    gcom = com[:, :2].copy()
-    height = com[:, 2] - h
-    scale = np.sqrt(np.where(height > 1e-6, height, np.nan) / gravity)  # 1 / omega
-    capture = gcom + batch.com_velocity[:n, :2] * scale[:, None]
-
-    polygon, counts = _polygons(batch, n)
-    points = np.stack([cop, zmp, fri, zram, gcom, capture], axis=1)
-    margins, vectors = signed_margins_batch(points, polygon, counts)
-
-    # Recovery strategies from the measured wrenches, with P the measured CoP.
-    cop3 = np.empty((n, 3))
-    cop3[:, :2] = cop
-    cop3[:, 2] = h
-    com_to_cop = cop3 - com
-    sigma = hgdot_measured - _cross(com_to_cop, support_force)
-    step = step_to_capture(zram, margins[:, 3], polygon, counts, com, support_force, sigma, h)
-    step[~valid] = np.nan
-    total_force[~valid] = np.nan
-    solutions, residuals = solve_cross(np.stack([total_force, com_to_cop], axis=1),
-                                        hgdot_measured[:, None, :])
-    shift, shift_residual = solutions[:, 0], residuals[:, 0]
-    change, change_residual = solutions[:, 1], residuals[:, 1]
-
-    # Nothing non-finite leaves: an overflow (a division by f_z or |b|^2 just above its
-    # threshold) is as undefined as a NaN. Everything else is built from finite inputs
-    # (bounded by measure()) without division.
-    for array in (grounds, solutions, residuals, step, margins, vectors):
-        array[np.isinf(array)] = np.nan
-
-    flags = batch.flags[:n].copy()
-    flags[~any_support & (flags & CONTACT_UNKNOWN == 0)] |= NO_SUPPORT
-    outside = margins[:, [MARGIN_POINTS.index(name) for name in OUTSIDE]] < 0.0
-    flags |= (outside * np.array(list(OUTSIDE.values()))).sum(axis=1)
+    n = batch.size
+    c = batch.force.shape[1]
+    flags = np.empty(n, dtype=np.int64)
+    points = np.empty((n, len(MARGIN_POINTS), 2))
+    zram_model = np.empty((n, 2))
+    cop_per_contact = np.empty((n, c, 2))
+    polygon = np.empty((n, batch.sole_xy.shape[1] + 1, 2))
+    counts = np.empty(n, dtype=np.int64)
+    margins = np.empty((n, len(MARGIN_POINTS)))
+    vectors = np.empty((n, len(MARGIN_POINTS), 2))
+    hgdot_measured = np.empty((n, 3))
+    reaction = np.empty((n, 3))
+    step = np.empty((n, 3))
+    shift = np.empty((n, 3))
+    shift_residual = np.empty(n)
+    change = np.empty((n, 3))
+    change_residual = np.empty(n)
+    widest = kernels.criteria_rows(
+        n, float(mass), float(gravity), float(ground_height),
+        np.ascontiguousarray(support, dtype=np.bool_), batch.flags, batch.active,
+        batch.com, batch.com_velocity, batch.dhg, batch.fri_wrench, batch.force,
+        batch.torque, batch.origin, batch.sole_xy, batch.sole_count, batch.single_sole,
+        flags, points, zram_model, cop_per_contact, polygon, counts, margins, vectors,
+        hgdot_measured, reaction, step, shift, shift_residual, change, change_residual)
+    com = batch.com[:n].copy()
     return Criteria(
-        stamp_ns=batch.stamp_ns[:n].copy(), flags=flags, active=active.copy(),
-        wrench_state=batch.wrench_state[:n].copy(), com=com.copy(),
-        com_velocity=batch.com_velocity[:n].copy(), gcom=gcom, cop=cop,
-        cop_per_contact=cop_per_contact, zmp=zmp, fri=fri, zram=zram, zram_model=zram_model,
-        capture_point=capture, hg=batch.hg[:n].copy(), hgdot=hgdot.copy(),
-        hgdot_measured=hgdot_measured, ground_reaction_measured=np.where(
-            valid[:, None], support_force, np.nan),
-        polygon=polygon, polygon_count=counts, margins=margins, margin_vectors=vectors,
-        step=step, com_shift=shift, com_shift_residual=shift_residual,
-        com_acceleration_change=change / mass, com_acceleration_residual=change_residual)
+        stamp_ns=batch.stamp_ns[:n].copy(), flags=flags, active=batch.active[:n].copy(),
+        wrench_state=batch.wrench_state[:n].copy(), com=com,
+        com_velocity=batch.com_velocity[:n].copy(), gcom=points[:, 4],
+        cop=points[:, 0], cop_per_contact=cop_per_contact, zmp=points[:, 1],
+        fri=points[:, 2], zram=points[:, 3], zram_model=zram_model,
+        capture_point=points[:, 5], hg=batch.hg[:n].copy(), hgdot=batch.dhg[:n, 3:].copy(),
+        hgdot_measured=hgdot_measured, ground_reaction_measured=reaction,
+        polygon=polygon[:, :widest + 1], polygon_count=counts, margins=margins,
+        margin_vectors=vectors, step=step, com_shift=shift,
+        com_shift_residual=shift_residual, com_acceleration_change=change,
+        com_acceleration_residual=change_residual)
+
+
+def warm_up() -> None:
+    """Load the compiled criteria kernel now rather than at the first sample.
+
+    From numba's on-disk cache that takes about half a second; the first time (once per
+    installation and source change) numba compiles it, about 15 s.
+    """
+    batch = MeasuredBatch(1, 1, 1)
+    batch.failed(0)
+    compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
+                     support=np.ones(1, dtype=bool))

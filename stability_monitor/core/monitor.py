@@ -28,6 +28,7 @@ from .criteria import (
     Criteria,
     MeasuredBatch,
     compute_criteria,
+    warm_up,
 )
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
 from .filters import ContactDetector, Differentiator
@@ -263,6 +264,7 @@ class StabilityMonitor:
         self._neutral = self.robot.neutral()
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
+        warm_up()  # the compiled criteria kernel now, not when the first sample arrives
 
     def new_batch(self, capacity: int) -> MeasuredBatch:
         """An empty batch sized for this robot."""
@@ -441,7 +443,7 @@ class StabilityMonitor:
 
         # Contact states from the normal force along each contact frame's z axis. The
         # relative rotation of wrench frame and contact frame does not depend on the base.
-        pin.framesForwardKinematics(model, data, q)
+        pin.forwardKinematics(model, data, q)  # frames: only those needed, one by one
         active: list[bool] = []
         normal_force: list[float] = []
         for contact, wrench in zip(self.contacts, wrench_of, strict=True):
@@ -451,8 +453,9 @@ class StabilityMonitor:
                 if not contact.detector.known and contact.params.support:
                     flags |= CONTACT_UNKNOWN
                 continue
-            relative = (data.oMf[contact.frame_id].rotation.T
-                        @ data.oMf[contact.wrench_frames[wrench.frame]].rotation)
+            relative = (pin.updateFramePlacement(model, data, contact.frame_id).rotation.T
+                        @ pin.updateFramePlacement(model, data,
+                                                   contact.wrench_frames[wrench.frame]).rotation)
             fn = float(relative[2] @ wrench.force_in_frame)
             normal_force.append(fn)
             active.append(contact.detector.update(fn))
@@ -508,7 +511,6 @@ class StabilityMonitor:
         else:
             pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
             batch.dhg[i] = data.dhg.vector
-        pin.updateFramePlacements(model, data)
         batch.stamp_ns[i] = stamp
         batch.flags[i] = flags
         batch.active[i] = active
@@ -522,7 +524,8 @@ class StabilityMonitor:
                 batch.torque[i, k] = np.nan
                 batch.origin[i, k] = np.nan
                 continue
-            placement = data.oMf[contact.wrench_frames[wrench.frame]]
+            placement = pin.updateFramePlacement(model, data,
+                                                 contact.wrench_frames[wrench.frame])
             rotation = placement.rotation
             batch.force[i, k] = rotation @ wrench.force_in_frame
             batch.torque[i, k] = rotation @ wrench.torque_in_frame
@@ -533,7 +536,7 @@ class StabilityMonitor:
         for contact, is_active in zip(self.contacts, active, strict=True):
             if not (is_active and contact.params.support) or flags & CONTACT_UNKNOWN:
                 continue
-            placement = data.oMf[contact.frame_id]
+            placement = pin.updateFramePlacement(model, data, contact.frame_id)
             rotation = placement.rotation
             sole = contact.sole_in_frame
             m = sole.shape[1]
@@ -630,8 +633,8 @@ class StabilityMonitor:
             else:
                 # Where the previous anchor puts the new stance sole now.
                 self._place_base(q, *self._stance_anchor)
-                pin.framesForwardKinematics(self.model, self.data, q)
-                current = self.data.oMf[fid]
+                pin.forwardKinematics(self.model, self.data, q)
+                current = pin.updateFramePlacement(self.model, self.data, fid)
                 yaw = float(np.arctan2(current.rotation[1, 0], current.rotation[0, 0]))
                 placement = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, yaw),
                                     np.array([current.translation[0], current.translation[1],
@@ -646,6 +649,6 @@ class StabilityMonitor:
         """Set ``q[0:7]`` so that the sole of ``stance`` sits at ``world_to_sole``."""
         fid = self.contacts[stance].frame_id
         q[:7] = pin.SE3ToXYZQUAT(pin.SE3.Identity())
-        pin.framesForwardKinematics(self.model, self.fixed_data, q)
-        sole_in_root = self.fixed_data.oMf[fid]
+        pin.forwardKinematics(self.model, self.fixed_data, q)
+        sole_in_root = pin.updateFramePlacement(self.model, self.fixed_data, fid)
         q[:7] = pin.SE3ToXYZQUAT(world_to_sole * sole_in_root.inverse())
