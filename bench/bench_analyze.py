@@ -8,7 +8,7 @@ measures, in the same run:
 * baseline: ``AnyReader`` over every input message + ``deserialize_cdr`` of each;
 * ``analyze`` writing the CSV only, and with the output MCAP and the plot;
 * where the time goes: read + fast decode, per-sample measurement (Pinocchio, filters),
-  the vectorized criteria, CSV writing, output-bag writing.
+  the compiled criteria kernel, CSV writing, output-bag writing.
 
 Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``.
 """
@@ -146,7 +146,7 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
         time.perf_counter() - start
     start = time.perf_counter()
     criteria = monitor.finish(batch)
-    out['criteria (vectorized)'] = time.perf_counter() - start
+    out['criteria (compiled kernel)'] = time.perf_counter() - start
     folder = Path(tempfile.mkdtemp())
     start = time.perf_counter()
     table = ResultTable(monitor.contact_names, capacity=n)
