@@ -71,10 +71,14 @@ def _play(args: argparse.Namespace) -> int:
 
     rclpy.init(args=args.ros_args)
     try:
-        count = play(args.bag, rate=args.rate, clock=args.clock, wait_for=args.wait_for,
-                     wait_timeout=args.wait_timeout)
+        count, damage = play(args.bag, rate=args.rate, clock=args.clock,
+                             wait_for=args.wait_for, wait_timeout=args.wait_timeout)
         if not args.quiet:
             print(f'published {count} messages from {args.bag}')
+        if damage:
+            print(f'{PROG} play: error: bag {args.bag} is damaged: {damage}; replayed the '
+                  f'{count} messages before it', file=sys.stderr)
+            return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         return 130
     finally:

@@ -233,3 +233,38 @@ def test_bad_parameters_or_urdf_refuse_to_start(tmp_path: Path) -> None:
         assert len(lines) == 1, (name, node.text)
         assert lines[0].startswith('stability_monitor: error: '), (name, node.text)
         assert expected in lines[0], (name, node.text)
+
+
+def test_play_replays_a_killed_recording_up_to_the_damage(tmp_path: Path) -> None:
+    """``play`` reads a bag cut short as ``analyze`` does: every message before the damage
+    reaches a subscriber, then one line says where the bag ends and the exit code is 1."""
+    from sensor_msgs.msg import JointState
+    from test_analyze import _killed_recording, write_standing_bag
+
+    from stability_monitor.io.bag import open_bag
+
+    whole = tmp_path / 'whole'
+    write_standing_bag(whole)
+    killed = _killed_recording(whole, tmp_path / 'killed', keep=0.6)
+    salvaged = open_bag(killed)
+    joints = sum(c.count for c in salvaged.connections if c.topic == '/joint_states')
+    total = sum(c.count for c in salvaged.connections)
+    assert 100 < joints < 400
+    domain = new_domain()
+    collector = Collector(domain, {'/joint_states': JointState})
+    try:
+        player = play_process(killed, domain, '--rate', '4')
+        deadline = time.monotonic() + 60
+        while player.popen.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        code = player.stop()
+        time.sleep(0.5)
+        received = len(collector.messages['/joint_states'])
+    finally:
+        collector.close()
+    assert code == 1, player.text
+    assert f'published {total} messages from {killed}' in player.text
+    assert (f'stability-monitor play: error: bag {killed} is damaged: killed_0.mcap is cut '
+            'short or damaged at byte') in player.text
+    assert f'replayed the {total} messages before it' in player.text
+    assert received == joints

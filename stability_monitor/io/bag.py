@@ -68,6 +68,7 @@ class _Rosbags:
     def __init__(self, bag_dir: Path) -> None:
         self.reader = AnyReader([bag_dir], default_typestore=TYPESTORE)
         self.reader.open()
+        self.damage = ''  # rosbags reads only intact bags
         self.connections = [_Connection(c.topic, c.msgtype, c.msgcount)
                             for c in self.reader.connections]
 
@@ -164,6 +165,34 @@ def _mcap_files(bag_dir: Path) -> list[Path]:
     return sorted(bag_dir.glob('*.mcap'), key=split_index)
 
 
+BagSource = _Rosbags | _SalvagedMcap
+
+
+def open_bag(path: Path) -> BagSource:
+    """Open a rosbag2 bag: a directory, or one ``.mcap`` / ``.db3`` file inside one.
+
+    An intact bag is read by ``rosbags``; one whose MCAP files were cut short (a killed
+    recorder) is read up to the damage (``damage`` says where, once it has been read).
+
+    Raises:
+        BagError: the bag is missing or unreadable.
+    """
+    if not path.exists():
+        raise BagError(f'bag not found: {path}')
+    bag_dir = path.parent if path.is_file() else path
+    try:
+        return _Rosbags(bag_dir)
+    except Exception as err:  # rosbags raises several unrelated types
+        files = [path] if path.suffix == '.mcap' else _mcap_files(bag_dir)
+        if not files or not _SalvagedMcap.readable(files):
+            raise BagError(f'cannot read bag {path}: {err}') from err
+        source = _SalvagedMcap(files)
+        if not source.connections:
+            raise BagError(f'cannot read bag {path}: {err}; {source.damage}, with nothing '
+                           'readable before it') from err
+        return source
+
+
 class InputBag:
     """The monitor's inputs in a bag, as a context manager.
 
@@ -181,23 +210,10 @@ class InputBag:
     def __init__(self, path: Path, params: Params) -> None:
         self.path = path
         self.params = params
-        self._source: _Rosbags | _SalvagedMcap | None = None
+        self._source: BagSource | None = None
 
     def __enter__(self) -> InputBag:
-        if not self.path.exists():
-            raise BagError(f'bag not found: {self.path}')
-        bag_dir = self.path.parent if self.path.is_file() else self.path
-        try:
-            self._source = _Rosbags(bag_dir)
-        except Exception as err:  # rosbags raises several unrelated types
-            files = [self.path] if self.path.suffix == '.mcap' else _mcap_files(bag_dir)
-            if not files or not _SalvagedMcap.readable(files):
-                raise BagError(f'cannot read bag {self.path}: {err}') from err
-            self._source = _SalvagedMcap(files)
-            if not self._source.connections:
-                raise BagError(f'cannot read bag {self.path}: {err}; '
-                               f'{self._source.damage}, with nothing readable before it'
-                               ) from err
+        self._source = open_bag(self.path)
         self._check_topics()
         return self
 
@@ -206,7 +222,7 @@ class InputBag:
             self._source.close()
 
     @property
-    def source(self) -> _Rosbags | _SalvagedMcap:
+    def source(self) -> BagSource:
         """The open bag."""
         if self._source is None:
             raise RuntimeError('InputBag used outside its with-block')
@@ -218,8 +234,7 @@ class InputBag:
 
         Known once :meth:`events` has run to its end.
         """
-        source = self.source
-        return source.damage if isinstance(source, _SalvagedMcap) else ''
+        return self.source.damage
 
     def topics(self) -> dict[str, str]:
         """Topic name -> message type of every connection in the bag."""

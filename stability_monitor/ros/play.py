@@ -17,11 +17,10 @@ from typing import Any
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
 
 from ..core.errors import StabilityMonitorError
-from ..io.bag import TYPESTORE
+from ..io.bag import open_bag
 from .qos import LATCHED_QOS, STREAM_QOS
 
 #: Topics a late subscriber expects to find (``robot_state_publisher`` latches these).
@@ -58,8 +57,11 @@ def _sleep_until(deadline: float) -> None:
 
 def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
          wait_for: str | None = None, wait_timeout: float = 10.0,
-         node: Node | None = None, on_start: Callable[[], None] | None = None) -> int:
+         node: Node | None = None, on_start: Callable[[], None] | None = None
+         ) -> tuple[int, str]:
     """Publish every message of ``bag`` in log order, paced by the log times.
+
+    A bag cut short (a killed recorder) is replayed up to the damage.
 
     Args:
         bag: rosbag2 directory.
@@ -73,24 +75,22 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
         on_start: Called once the publishers exist, just before the first message.
 
     Returns:
-        Number of messages published.
+        ``(messages published, damage)``: where a damaged bag stopped being readable, ''
+        for an intact bag.
 
     Raises:
-        PlayError: the bag cannot be read or a type cannot be published.
+        BagError: the bag cannot be read.
+        PlayError: a type cannot be published.
     """
     if not rate > 0.0:
         raise PlayError(f'--rate must be positive, got {rate}')
     own = node is None
     node = node or Node('stability_monitor_play')
     try:
-        try:
-            reader = AnyReader([bag], default_typestore=TYPESTORE)
-            reader.open()
-        except Exception as err:  # rosbags raises several unrelated types
-            raise PlayError(f'cannot read bag {bag}: {err}') from err
+        source = open_bag(bag)
         try:
             publishers = {}
-            for connection in reader.connections:
+            for connection in source.connections:
                 if connection.topic not in publishers:
                     qos = LATCHED_QOS if connection.topic in LATCHED_TOPICS else STREAM_QOS
                     publishers[connection.topic] = node.create_publisher(
@@ -98,10 +98,9 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
             clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
             # Latched topics go out first: a node may need the robot description before
             # it subscribes to anything (and so before --wait-for can succeed).
-            latched = [c for c in reader.connections if c.topic in LATCHED_TOPICS]
             count = 0
-            for connection, _, raw in reader.messages(connections=latched):
-                publishers[connection.topic].publish(bytes(raw))
+            for topic, _, _, raw in source.messages(set(LATCHED_TOPICS)):
+                publishers[topic].publish(bytes(raw))
                 count += 1
             if wait_for is not None:
                 deadline = time.monotonic() + wait_timeout
@@ -113,8 +112,8 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
             start_wall = time.perf_counter()
             first: int | None = None
             last_clock = -1
-            streamed = [c for c in reader.connections if c.topic not in LATCHED_TOPICS]
-            for connection, log_time, raw in reader.messages(connections=streamed):
+            streamed = set(publishers) - set(LATCHED_TOPICS)
+            for topic, _, log_time, raw in source.messages(streamed):
                 if first is None:
                     first = log_time
                 _sleep_until(start_wall + (log_time - first) * 1e-9 / rate)
@@ -123,16 +122,16 @@ def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
                     message.clock.sec, message.clock.nanosec = divmod(log_time, 1_000_000_000)
                     clock_pub.publish(message)
                     last_clock = log_time
-                publishers[connection.topic].publish(bytes(raw))
+                publishers[topic].publish(bytes(raw))
                 count += 1
             # Let the last messages reach their readers before the publishers go away:
             # reliable readers acknowledge; best-effort ones get a moment for the send.
             for publisher in publishers.values():
                 publisher.wait_for_all_acked(Duration(seconds=1.0))
             time.sleep(0.2)
-            return count
+            return count, source.damage
         finally:
-            reader.close()
+            source.close()
     finally:
         if own:
             node.destroy_node()
