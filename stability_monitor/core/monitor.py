@@ -8,8 +8,9 @@ the sample's header stamp.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -162,25 +163,24 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
     return pin.SE3ToXYZQUAT(world_to_root), twist.vector
 
 
-def _diagnostics(criteria: Criteria, rows: slice, contacts: tuple[str, ...]
-                 ) -> Iterator[tuple[int, str, np.ndarray]]:
-    """Every diagnostic ``rows`` can carry: ``(level, message, which of the rows)``.
+def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
+                 ) -> Iterator[tuple[int, str, Any]]:
+    """Every diagnostic a row can carry: ``(level, message, whether it does)``.
 
-    The one table behind :func:`describe` (one row, for ``/diagnostics``) and
-    :func:`summarize` (counts, for ``analyze``).
+    The one table behind :func:`describe` (one row as Python ints, for ``/diagnostics``)
+    and :func:`summarize` (whole columns as arrays, for ``analyze``): ``flags`` is a row's
+    flags or the flags column, ``states[k]`` contact ``k``'s wrench state(s).
     """
-    flags = criteria.flags[rows]
-    failed = flags & FAILED != 0
-    yield ERROR, 'sample could not be processed', failed
+    ok = flags & FAILED == 0
+    yield ERROR, 'sample could not be processed', flags & FAILED != 0
     yield WARN, 'time jumped backwards: filters reset', flags & TIME_JUMP != 0
     yield WARN, 'accelerations not known yet (first sample)', flags & ACCELERATION_UNKNOWN != 0
-    for k, name in enumerate(contacts):
-        state = criteria.wrench_state[rows, k]
-        yield WARN, f'{name}: wrench missing or stale', (state == WRENCH_MISSING) & ~failed
+    for name, state in zip(contacts, states, strict=True):
+        yield WARN, f'{name}: wrench missing or stale', (state == WRENCH_MISSING) & ok
         yield WARN, f'{name}: wrench holds NaN/Inf or absurd values', state == WRENCH_INVALID
     yield (WARN, 'contact state unknown (no wrench since start or reset): support polygon '
            'and margins undefined', flags & CONTACT_UNKNOWN != 0)
-    yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ~failed
+    yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ok
     for name, bit in OUTSIDE.items():
         yield WARN, f'{name} outside the support polygon', flags & bit != 0
 
@@ -188,8 +188,9 @@ def _diagnostics(criteria: Criteria, rows: slice, contacts: tuple[str, ...]
 def describe(criteria: Criteria, i: int, contacts: tuple[str, ...]) -> list[tuple[int, str]]:
     """The diagnostics of row ``i``: ``(level, message)`` pairs."""
     out: list[tuple[int, str]] = []
-    for level, message, carried in _diagnostics(criteria, slice(i, i + 1), contacts):
-        if carried[0]:
+    states = criteria.wrench_state[i].tolist()
+    for level, message, carried in _diagnostics(int(criteria.flags[i]), states, contacts):
+        if carried:
             point = message.split(' ', 1)[0]
             detail = ''
             if point in OUTSIDE:
@@ -205,7 +206,8 @@ def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
     Failed rows are counted by their reasons where they fail, not here.
     """
     counts: dict[str, int] = {}
-    for level, message, carried in _diagnostics(criteria, slice(None), contacts):
+    states = [criteria.wrench_state[:, k] for k in range(len(contacts))]
+    for level, message, carried in _diagnostics(criteria.flags, states, contacts):
         n = int(np.count_nonzero(carried))
         if n and level < ERROR:
             counts[message] = n
