@@ -155,6 +155,9 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > 1e-3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
+    if frame_in_root.isIdentity():  # the odometry is of the root itself (the usual case)
+        pose = np.array([*values[:3], x / norm, y / norm, z / norm, w / norm])
+        return pose, np.array(values[7:])
     rotation = pin.Quaternion(w / norm, x / norm, y / norm, z / norm).matrix()
     world_to_frame = pin.SE3(rotation, odometry.position_in_world)
     world_to_root = world_to_frame * frame_in_root.inverse()
@@ -390,8 +393,8 @@ class StabilityMonitor:
         mapping = self.robot.joint_map(joints.names)
         q = self._neutral.copy()
         self.robot.joint_configuration(mapping, np.asarray(position, dtype=float), q)
-        check_finite('joint_states positions', q)
-        if np.abs(q[7:]).max(initial=0.0) > MAX_JOINT_POSITION:
+        if not np.abs(q[7:]).max(initial=0.0) <= MAX_JOINT_POSITION:  # NaN fails too
+            check_finite('joint_states positions', q)
             raise InputError(f'joint_states positions beyond {MAX_JOINT_POSITION:g}: '
                              'implausible, sample skipped')
         v = np.zeros(model.nv)
@@ -404,8 +407,8 @@ class StabilityMonitor:
                 raise InputError(f'joint_states has {len(joints.names)} names but '
                                  f'{len(velocity)} velocities')
             v[mapping.idx_v] = np.asarray(velocity, dtype=float)[mapping.message_index]
-            check_finite('joint_states velocities', v)
-            if np.abs(v).max(initial=0.0) > MAX_JOINT_VELOCITY:
+            if not np.abs(v).max(initial=0.0) <= MAX_JOINT_VELOCITY:  # NaN fails too
+                check_finite('joint_states velocities', v)
                 raise InputError(f'joint_states velocities beyond {MAX_JOINT_VELOCITY:g}: '
                                  'implausible, sample skipped')
         elif self.params.velocity_source == 'message':
