@@ -236,13 +236,18 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         com_acceleration_residual=change_residual)
 
 
-def warm_up() -> None:
+def warm_up() -> bool:
     """Load the compiled criteria kernel now rather than at the first sample.
 
     From numba's on-disk cache that takes about half a second; the first time (once per
     installation and source change) numba compiles it, about 15 s.
+
+    Returns:
+        Whether it had to be compiled (nothing usable in the cache).
     """
+    misses = sum(kernels.criteria_rows.stats.cache_misses.values())
     batch = MeasuredBatch(1, 1, 1)
     batch.failed(0)
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool))
+    return bool(sum(kernels.criteria_rows.stats.cache_misses.values()) > misses)

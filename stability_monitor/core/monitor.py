@@ -269,7 +269,8 @@ class StabilityMonitor:
         self._neutral = self.robot.neutral()
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
-        warm_up()  # the compiled criteria kernel now, not when the first sample arrives
+        # The compiled criteria kernel now, not when the first sample arrives.
+        self.compiled_kernel = warm_up()
 
     def new_batch(self, capacity: int) -> MeasuredBatch:
         """An empty batch sized for this robot."""

@@ -145,7 +145,12 @@ class StabilityMonitorNode(Node):
                                       'the node to change the robot)')
             return
         params = self.params
+        started = time.monotonic()
         self.monitor = StabilityMonitor(robot, params)
+        if self.monitor.compiled_kernel:
+            self.get_logger().info(
+                f'compiled the criteria kernel in {time.monotonic() - started:.1f} s (first '
+                'start after installing; numba caches it for the next starts)')
         self._batch = self.monitor.new_batch(MAX_BATCH)
         if params.base.source == 'odometry':
             self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
