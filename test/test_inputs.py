@@ -118,15 +118,16 @@ def test_wrench_dropout_is_withheld_and_flagged_within_twice_the_timeout(
         stream: Stream, monitor: StabilityMonitor, params: Params) -> None:
     """The left sensor dies at 100 ms; joint states go on at 1 kHz. Measured outputs stay
     right for as long as the last wrench is within the timeout, then are withheld and
-    flagged; the model outputs go on."""
-    stop = 100
+    flagged, and so is everything that needs the left foot's contact state (polygon,
+    margins); the model points go on. When the sensor comes back, all is known again."""
+    stop, back = 100, 200
     events = []
-    for k in range(200):
-        events += _tick(stream, k * MS, FEET if k < stop else ('right',))
+    for k in range(250):
+        events += _tick(stream, k * MS, ('right',) if stop <= k < back else FEET)
     results = _run(monitor, InputAligner(params), events)
     timeout_ms = round(params.wrench_timeout * 1000)
     for k, result in enumerate(results[1:], start=1):
-        stale = k - (stop - 1) > timeout_ms
+        stale = k - (stop - 1) > timeout_ms and k < back
         assert bool(np.isnan(result.cop).all()) == stale, k
         assert bool(np.isnan(result.zram).all()) == stale, k
         assert bool(np.isnan(result.hgdot_measured).all()) == stale, k
@@ -134,10 +135,13 @@ def test_wrench_dropout_is_withheld_and_flagged_within_twice_the_timeout(
         if not stale:
             expected = (stream.cop['left'] + stream.cop['right']) / 2
             assert np.allclose(result.cop, expected, atol=1e-9)
-        # The model side does not need the wrench; the contact keeps its last state.
+        # The model points do not need the wrench; the support polygon does.
         assert np.allclose(result.zmp, stream.com[:2], atol=1e-9)
-        assert result.contacts == ('left_foot', 'right_foot')
-        assert np.isfinite(result.margins['zmp'])
+        assert result.contacts == (('right_foot',) if stale else ('left_foot', 'right_foot'))
+        assert bool(np.isnan(result.margins['zmp'])) == stale, k
+        assert (len(result.support_polygon) == 0) == stale, k
+        assert any(m.startswith('support contact state unknown')
+                   for m in _messages(result)) == stale, k
     first_flagged = next(k for k, r in enumerate(results)
                          if 'left_foot: wrench missing or stale' in _messages(r))
     assert (first_flagged - (stop - 1)) * MS <= 2 * params.wrench_timeout * 1e9
@@ -161,7 +165,7 @@ def test_bag_loop_does_not_use_wrenches_from_the_end_of_the_previous_pass(
     assert np.isnan(restart.cop).all()
     assert np.isnan(list(restart.margins.values())).all()
     assert len(restart.support_polygon) == 0
-    assert any(m.startswith('contact state unknown') for m in _messages(restart))
+    assert any(m.startswith('support contact state unknown') for m in _messages(restart))
     # One joint state later the wrenches of the new pass are there: all is known again.
     assert np.allclose(looped[51].cop, first_pass[1].cop, atol=1e-12)
     assert looped[51].contacts == ('left_foot', 'right_foot')

@@ -75,16 +75,13 @@ class ContactDetector:
         self.threshold = threshold
         self.release = threshold * release_ratio
         self.active = False
-        self.known = False  # no force seen since the start or the last reset
 
     def reset(self) -> None:
-        """Back to the unknown, inactive state."""
+        """Back to the inactive state."""
         self.active = False
-        self.known = False
 
     def update(self, normal_force: float) -> bool:
         """Update with the normal force [N] (positive: pushing the robot away from the surface)."""
-        self.known = True
         if self.active:
             self.active = normal_force >= self.release
         else:

@@ -30,7 +30,7 @@ NO_SUPPORT = 4
 FAILED = 8
 ZRAM_OUTSIDE, FRI_OUTSIDE, ZMP_OUTSIDE, CP_OUTSIDE = 16, 32, 64, 128
 OUTSIDE = {'zram': ZRAM_OUTSIDE, 'fri': FRI_OUTSIDE, 'zmp': ZMP_OUTSIDE, 'cp': CP_OUTSIDE}
-#: A support contact's state is unknown (no wrench since the start or a reset): the
+#: A support contact's state is unknown (its wrench is missing, stale or invalid): the
 #: support polygon, every margin and the FRI are undefined.
 CONTACT_UNKNOWN = 256
 

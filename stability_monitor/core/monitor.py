@@ -181,8 +181,8 @@ def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
     for name, state in zip(contacts, states, strict=True):
         yield WARN, f'{name}: wrench missing or stale', (state == WRENCH_MISSING) & ok
         yield WARN, f'{name}: wrench holds NaN/Inf or absurd values', state == WRENCH_INVALID
-    yield (WARN, 'contact state unknown (no wrench since start or reset): support polygon '
-           'and margins undefined', flags & CONTACT_UNKNOWN != 0)
+    yield (WARN, 'support contact state unknown (its wrench is missing, stale or invalid): '
+           'support polygon and margins undefined', flags & CONTACT_UNKNOWN != 0)
     yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ok
     for name, bit in OUTSIDE.items():
         yield WARN, f'{name} outside the support polygon', flags & bit != 0
@@ -453,10 +453,10 @@ class StabilityMonitor:
         active: list[bool] = []
         normal_force: list[float] = []
         for contact, wrench in zip(self.contacts, wrench_of, strict=True):
-            if wrench is None:
+            if wrench is None:  # missing, stale or invalid: the state is not known now
                 active.append(contact.detector.active)
                 normal_force.append(float('nan'))
-                if not contact.detector.known and contact.params.support:
+                if contact.params.support:
                     flags |= CONTACT_UNKNOWN
                 continue
             relative = (pin.updateFramePlacement(model, data, contact.frame_id).rotation.T
@@ -478,7 +478,11 @@ class StabilityMonitor:
                 _, a = self._fixed_frame_motion(self.fixed_data, q, v[6:], a[6:],
                                                 self.contacts[stance].frame_id)
         self._last_stamp = stamp
-        self._fill(batch, stamp, q, v, a, wrench_of, active, flags, wrench_state)
+        # A contact without a usable wrench is not reported active (its detector keeps the
+        # last state for the hysteresis once wrenches come back).
+        reported = [is_active and wrench is not None
+                    for is_active, wrench in zip(active, wrench_of, strict=True)]
+        self._fill(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state)
 
     def evaluate(self, stamp_ns: int, q: np.ndarray, v: np.ndarray, a: np.ndarray | None,
                  wrenches: list[WrenchSample | None], active: list[bool]) -> StabilityResult:
