@@ -82,8 +82,10 @@ class Params:
         ground_height: Height of the ground plane in the world [m].
         base: Floating-base source.
         contacts: The contacts, in the order of the ``contacts`` list.
-        wrench_timeout: A wrench older than this (by header stamp) counts as missing [s].
-        odometry_timeout: Odometry older than this counts as missing [s].
+        wrench_timeout: A wrench stamped further than this from the joint state (before
+            or after) counts as missing [s].
+        odometry_timeout: Odometry stamped further than this from the joint state counts
+            as missing [s].
         joint_states_topic: Topic of the ``sensor_msgs/JointState`` input.
         velocity_source: ``auto`` (message velocities when present, else differentiate),
             ``message`` or ``differentiate``.
@@ -154,8 +156,10 @@ DESCRIPTIONS: dict[str, str] = {
     'base.odometry_topic': 'nav_msgs/Odometry of base.frame',
     'base.frame': 'URDF link whose pose the odometry reports (rigid on the root link)',
     'contacts': 'contact names; each has <name>.frame, .wrench_topic, .sole_vertices, ...',
-    'wrench_timeout': 'a wrench older than this counts as missing [s]',
-    'odometry_timeout': 'odometry older than this counts as missing [s]',
+    'wrench_timeout': 'a wrench stamped further than this from the joint state counts as '
+                      'missing [s]',
+    'odometry_timeout': 'odometry stamped further than this from the joint state counts as '
+                        'missing [s]',
     'joint_states_topic': 'sensor_msgs/JointState input',
     'velocity_source': 'auto | message | differentiate (joint velocities)',
     'acceleration_cutoff': 'low-pass cut-off of differentiated velocities [Hz]',
