@@ -1,7 +1,8 @@
 """The stability points and recovery strategies for one instant, with their derivations.
 
-These scalar functions are thin wrappers over the batch code of :mod:`.criteria` that the
-monitor runs, so the tests that exercise them exercise production code.
+These scalar functions are thin wrappers over the compiled row kernels of :mod:`.kernels`
+(through :mod:`.criteria`) that the monitor runs, so the tests that exercise them exercise
+production code.
 
 Conventions: world frame, z up, gravity ``(0, 0, -g)``, ground plane ``z = h``. A wrench is
 a force ``f`` [N] and a moment ``tau`` [N m] about a stated point. ``G`` is the CoM.
