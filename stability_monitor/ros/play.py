@@ -46,13 +46,15 @@ def message_class(msgtype: str) -> Any:
 
 
 def _sleep_until(deadline: float) -> None:
-    """Sleep, then spin for the last half millisecond: 1 kHz needs better than sleep()."""
-    while True:
-        remaining = deadline - time.perf_counter()
-        if remaining <= 0.0:
-            return
-        if remaining > 6e-4:
-            time.sleep(remaining - 5e-4)
+    """Sleep until ``deadline`` (``perf_counter`` time).
+
+    No busy-waiting: a replay usually shares the machine with the node it feeds. The
+    schedule is absolute, so a sleep that overruns (typically by 0.05-0.1 ms) delays the
+    next messages by that much without accumulating.
+    """
+    remaining = deadline - time.perf_counter()
+    if remaining > 0.0:
+        time.sleep(remaining)
 
 
 def play(bag: Path, *, rate: float = 1.0, clock: bool = False,
