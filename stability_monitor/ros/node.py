@@ -98,8 +98,8 @@ class StabilityMonitorNode(Node):
         self._decode_joints = JointStateDecoder()
         self._encoder = StampedEncoder(self.params.world_frame)
         self._arrived = 0  # joint_states messages received
-        self._count = 0  # of them, measured
-        self._processed = 0  # of those, published
+        self._measured = 0  # of them, measured into a batch
+        self._published = 0  # of those, published (publish_every)
         self._batch: MeasuredBatch | None = None
         self.activity = False
         self._errors: dict[str, int] = {}
@@ -229,7 +229,7 @@ class StabilityMonitorNode(Node):
         except InputError as err:
             self._problem('sample skipped', err, ERROR)
             return
-        self._count += 1
+        self._measured += 1
         if self._batch.size == self._batch.capacity:
             self.flush()
 
@@ -244,12 +244,12 @@ class StabilityMonitorNode(Node):
         if monitor is None or batch is None or batch.size == 0:
             return
         criteria = monitor.finish(batch)
-        first = self._count - batch.size
+        first = self._measured - batch.size
         keep = [i for i in range(batch.size) if (first + i) % self.params.publish_every == 0]
         batch.clear()
         if keep:
             self._publish(criteria, keep)
-            self._processed += len(keep)
+            self._published += len(keep)
             diagnostics = describe(criteria, keep[-1], monitor.contact_names)
             level = max((lvl for lvl, _ in diagnostics), default=OK)
             self._set_status((level, '; '.join(m for _, m in diagnostics) or 'running'))
@@ -330,8 +330,8 @@ class StabilityMonitorNode(Node):
             message=message[:500], hardware_id=self.get_name())
         status.values = [
             KeyValue(key='joint_states_received', value=str(self._arrived)),
-            KeyValue(key='samples_measured', value=str(self._count)),
-            KeyValue(key='samples_published', value=str(self._processed)),
+            KeyValue(key='samples_measured', value=str(self._measured)),
+            KeyValue(key='samples_published', value=str(self._published)),
             *(KeyValue(key=f'problem: {k}', value=str(v))
               for k, v in sorted(self._errors.items(), key=lambda kv: -kv[1])[:10]),
         ]
