@@ -276,3 +276,29 @@ def test_each_fault_is_named_in_diagnostics_then_cleared(node, kind: str) -> Non
         assert diagnostics.published[-1][0] == 0
     finally:
         monitor_node._diagnostics_pub = saved
+
+
+def test_silence_is_reported_then_cleared(node) -> None:
+    """When joint states stop, /diagnostics no longer repeats the last (stale) status: it
+    says for how long nothing came; the next good sample clears it."""
+    monitor_node, _ = node
+    diagnostics = _Diagnostics()
+    saved = monitor_node._diagnostics_pub
+    monitor_node._diagnostics_pub = diagnostics
+    try:
+        stamp = next(_EXAMPLE_START)
+        for which, raw in _fault(monitor_node, 'none', stamp):
+            _feed(monitor_node, which, raw)
+        monitor_node._on_diagnostics_timer()
+        assert diagnostics.published[-1][:2] == (0, 'running')
+        monitor_node._last_arrival -= 2.5  # as if the last joint state came 2.5 s ago
+        monitor_node._on_diagnostics_timer()
+        level, message, _ = diagnostics.published[-1]
+        assert level == 1
+        assert message.startswith('no joint_states for 2.5 s: nothing to monitor')
+        for which, raw in _fault(monitor_node, 'none', stamp + 1_000_000):
+            _feed(monitor_node, which, raw)
+        monitor_node._on_diagnostics_timer()
+        assert diagnostics.published[-1][:2] == (0, 'running')
+    finally:
+        monitor_node._diagnostics_pub = saved

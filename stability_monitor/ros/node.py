@@ -62,6 +62,9 @@ _ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 #: Most joint-state samples whose criteria are computed together when the node is behind.
 MAX_BATCH = 32
 
+#: Wall-clock seconds without a joint_states message after which /diagnostics says so.
+INPUT_SILENCE = 1.0
+
 _COLOURS = {'cop': (0.12, 0.47, 0.71), 'zmp': (1.0, 0.5, 0.05), 'fri': (0.84, 0.15, 0.16),
             'zram': (0.17, 0.63, 0.17), 'capture_point': (0.58, 0.4, 0.74),
             'gcom': (0.5, 0.5, 0.5)}
@@ -122,7 +125,8 @@ class StabilityMonitorNode(Node):
             self.create_subscription(String, 'robot_description', self._on_description,
                                      LATCHED_QOS)
             self.get_logger().info('waiting for the URDF on robot_description')
-        self.create_timer(1.0, self._publish_diagnostics)
+        self._last_arrival: float | None = None  # time.monotonic() of the last joint state
+        self.create_timer(1.0, self._on_diagnostics_timer)
 
     # ------------------------------------------------------------------ set-up
     @staticmethod
@@ -163,7 +167,7 @@ class StabilityMonitorNode(Node):
         # joint_states last: once it is matched, everything a sample needs is.
         self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
                                  SENSOR_QOS, raw=True)
-        self._status = (OK, 'running')
+        self._status = (WARN, f'waiting for {params.joint_states_topic}')
         self.get_logger().info(
             f'monitoring {len(robot.joint_names)} joints, {robot.mass:.1f} kg, contacts '
             f'{", ".join(self.monitor.contact_names)}')
@@ -219,6 +223,7 @@ class StabilityMonitorNode(Node):
         if monitor is None or self._batch is None:
             return
         self._arrived += 1
+        self._last_arrival = time.monotonic()
         try:
             joints = self._decode_joints(raw)
         except CdrError as err:
@@ -322,6 +327,15 @@ class StabilityMonitorNode(Node):
         self._status = status
         if changed:
             self._publish_diagnostics()
+
+    def _on_diagnostics_timer(self) -> None:
+        """1 Hz: say so when joint states stopped coming (the last status would be stale)."""
+        if self._last_arrival is not None:
+            silent = time.monotonic() - self._last_arrival
+            if silent > INPUT_SILENCE:
+                self._status = (WARN, f'no joint_states for {silent:.1f} s: nothing to '
+                                'monitor (outputs stopped)')
+        self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         level, message = self._status
