@@ -157,6 +157,20 @@ def test_stance_foot_base_without_odometry(tip: Run, tmp_path: Path) -> None:
     assert com.max() < 5e-3
     assert cop.max() < 1e-3
     assert np.sqrt(np.mean(zmp**2)) < 0.01
+    # With the stance sole held fixed for the base, the model's own motion is the FRI's
+    # stance-fixed reconstruction (the monitor reuses it): in single support the FRI is
+    # that motion's ZMP. Check it against the FRI reconstructed from the odometry base
+    # while the stance foot is flat.
+    t = (tip.recording.stamps_ns - tip.recording.stamps_ns[0]) * 1e-9
+    flat_single = (phases == 'single support') & (
+        t > t[np.argmax(phases == 'single support')] + 0.7)
+    fri, model_zmp = stance.xy('fri'), stance.xy('zmp')
+    assert np.isfinite(fri[flat_single]).all()
+    assert np.abs(fri[flat_single] - model_zmp[flat_single]).max() < 1e-9
+    fri_error = np.linalg.norm(fri[flat_single] - tip.xy('fri')[flat_single], axis=1)
+    print(f'stance_foot FRI vs odometry FRI, flat single support: RMS '
+          f'{np.sqrt(np.mean(fri_error**2)) * 1e3:.2f} mm, max {fri_error.max() * 1e3:.2f} mm')
+    assert np.sqrt(np.mean(fri_error**2)) < 0.01
 
 
 def test_fri_leaves_the_sole_when_the_foot_starts_to_rotate(tip: Run) -> None:

@@ -482,7 +482,8 @@ class StabilityMonitor:
         # last state for the hysteresis once wrenches come back).
         reported = [is_active and wrench is not None
                     for is_active, wrench in zip(active, wrench_of, strict=True)]
-        self._fill(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state)
+        self._fill(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
+                   stance_fixed=stance_mode)
 
     def evaluate(self, stamp_ns: int, q: np.ndarray, v: np.ndarray, a: np.ndarray | None,
                  wrenches: list[WrenchSample | None], active: list[bool]) -> StabilityResult:
@@ -510,8 +511,13 @@ class StabilityMonitor:
 
     def _fill(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
               a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
-              flags: int, wrench_state: list[int]) -> None:
-        """Pinocchio's centroidal quantities, world wrenches and soles into a batch row."""
+              flags: int, wrench_state: list[int], *, stance_fixed: bool = False) -> None:
+        """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
+
+        ``stance_fixed``: ``v`` and ``a`` already hold the active support sole at rest
+        (``base.source: stance_foot``), so in single support they are the FRI's
+        reconstruction and it is not computed a second time.
+        """
         model, data = self.model, self.data
         i = batch.size
         if a is None:
@@ -560,8 +566,14 @@ class StabilityMonitor:
         if supporting == 1 and a is not None:
             stance = next(k for k, c in enumerate(self.contacts)
                           if active[k] and c.params.support)
-            batch.fri_wrench[i] = self._fri_wrench(q, v[6:], a[6:],
-                                                   self.contacts[stance].frame_id)
+            anchor = self._stance_anchor
+            if stance_fixed and anchor is not None and anchor[0] == stance:
+                batch.fri_wrench[i, :3] = data.dhg.linear + self._weight
+                batch.fri_wrench[i, 3:6] = data.dhg.angular
+                batch.fri_wrench[i, 6:] = data.com[0]
+            else:
+                batch.fri_wrench[i] = self._fri_wrench(q, v[6:], a[6:],
+                                                       self.contacts[stance].frame_id)
         else:
             batch.fri_wrench[i] = np.nan
         batch.size = i + 1
