@@ -82,6 +82,14 @@ def _replay(folder: Path, topics: dict, rate: float, seconds: float, *node_args:
     collector = Collector(domain, topics)
     try:
         node.wait_for_line('waiting for the URDF on robot_description')
+        # The node's output publishers exist now: let the collector discover every one
+        # before the replay starts (a reliable writer drops nothing, but only for readers
+        # it has matched).
+        deadline = time.monotonic() + 30
+        while (any(collector.publisher_count(topic) == 0 for topic in topics)
+               and time.monotonic() < deadline):
+            time.sleep(0.05)
+        time.sleep(0.5)  # discovered, then matched
         player = play_process(folder / 'bag', domain, '--clock', '--rate', str(rate))
         node.wait_for_line('monitoring 23 joints', timeout=30)
         deadline = time.monotonic() + seconds / rate + 30
