@@ -95,7 +95,7 @@ class _SalvagedMcap:
         self.files = files
         self.damage = ''
         counts: dict[tuple[str, str], int] = {}
-        for topic, msgtype, _, _ in self._records():
+        for topic, msgtype, _, _ in self.messages():
             counts[topic, msgtype] = counts.get((topic, msgtype), 0) + 1
         self.connections = [_Connection(t, m, n) for (t, m), n in counts.items()]
 
@@ -111,8 +111,9 @@ class _SalvagedMcap:
             return False
         return True
 
-    def _records(self, topics: set[str] | None = None
+    def messages(self, topics: set[str] | None = None
                  ) -> Iterator[tuple[str, str, int, bytes]]:
+        """``(topic, type, log time, data)`` of every message on ``topics`` (all if None)."""
         from mcap.records import Channel, Message, Schema
         from mcap.stream_reader import StreamReader
 
@@ -136,9 +137,6 @@ class _SalvagedMcap:
                     self.damage = (f'{path.name} is cut short or damaged at byte '
                                    f'{stream.tell():,} ({reason})')
                     return  # whatever follows a damaged file is out of order anyway
-
-    def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
-        yield from self._records(topics)
 
     def close(self) -> None:
         pass
@@ -286,48 +284,47 @@ class InputBag:
         try:
             for topic, msgtype, log_time, raw in self.source.messages(
                     {joint_topic, odom_topic, *contact_of}):
+                kind = ('joints' if topic == joint_topic else
+                        'odometry' if topic == odom_topic else 'wrench')
+                contact = contact_of.get(topic, '')
                 try:
-                    if topic == joint_topic:
-                        yield InputEvent('joints', log_time, decode_joints(raw))
-                    elif topic == odom_topic:
-                        yield InputEvent('odometry', log_time, decode_odometry(raw)[0])
+                    if kind == 'joints':
+                        yield InputEvent(kind, log_time, decode_joints(raw))
+                    elif kind == 'odometry':
+                        yield InputEvent(kind, log_time, decode_odometry(raw)[0])
                     else:
-                        yield InputEvent('wrench', log_time, decode_wrench_stamped(raw),
-                                         contact_of[topic])
+                        yield InputEvent(kind, log_time, decode_wrench_stamped(raw), contact)
                 except CdrError:
-                    yield _generic(msgtype, topic, log_time, raw, contact_of, joint_topic,
-                                   odom_topic)
+                    yield _generic(kind, contact, msgtype, topic, log_time, raw)
         except Exception as err:  # truncated files surface as various rosbags/mcap errors
             raise BagError(f'cannot read bag {self.path}: {err}') from err
 
 
-def _generic(msgtype: str, topic: str, log_time: int, raw: bytes, contact_of: dict[str, str],
-             joint_topic: str, odom_topic: str) -> InputEvent:
+def _generic(kind: str, contact: str, msgtype: str, topic: str, log_time: int,
+             raw: bytes) -> InputEvent:
     """Decode with ``rosbags``' generic deserialiser (for what the fast decoders refuse)."""
     try:
         msg: Any = TYPESTORE.deserialize_cdr(raw, msgtype)
     except Exception as err:  # rosbags raises several unrelated types
-        kind = 'joints' if topic == joint_topic else 'odometry' if topic == odom_topic else \
-            'wrench'
-        return InputEvent(kind, log_time, None, contact_of.get(topic, ''),
+        return InputEvent(kind, log_time, None, contact,
                           error=f'cannot decode a {msgtype} message on {topic}: {err}')
     stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    if msgtype == JOINT_STATE:
+    if kind == 'joints':
         velocity = np.asarray(msg.velocity, dtype=float)
-        return InputEvent('joints', log_time, JointStateSample(
+        return InputEvent(kind, log_time, JointStateSample(
             stamp, tuple(msg.name), np.asarray(msg.position, dtype=float),
             velocity if len(velocity) else None))
-    if msgtype == ODOMETRY:
+    if kind == 'odometry':
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
         t = msg.twist.twist
-        return InputEvent('odometry', log_time, OdometrySample(
+        return InputEvent(kind, log_time, OdometrySample(
             stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]),
             np.array([t.linear.x, t.linear.y, t.linear.z]),
             np.array([t.angular.x, t.angular.y, t.angular.z])))
     w = msg.wrench
-    return InputEvent('wrench', log_time, WrenchSample(
+    return InputEvent(kind, log_time, WrenchSample(
         stamp, msg.header.frame_id, np.array([w.force.x, w.force.y, w.force.z]),
-        np.array([w.torque.x, w.torque.y, w.torque.z])), contact_of[topic])
+        np.array([w.torque.x, w.torque.y, w.torque.z])), contact)
 
 
 class McapWriter:
