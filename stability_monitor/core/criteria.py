@@ -31,7 +31,7 @@ from .kernels import (
 __all__ = ['ACCELERATION_UNKNOWN', 'CONTACT_UNKNOWN', 'FAILED', 'MARGIN_POINTS',
            'MIN_NORMAL_FORCE', 'NO_SUPPORT', 'OUTSIDE', 'TIME_JUMP', 'WRENCH_INVALID',
            'WRENCH_MISSING', 'WRENCH_OK', 'Criteria', 'MeasuredBatch', 'compute_criteria',
-           'ground_points', 'solve_cross', 'step_to_capture', 'warm_up']
+           'warm_up']
 
 #: Per-contact wrench states (:attr:`MeasuredBatch.wrench_state`).
 WRENCH_OK, WRENCH_MISSING, WRENCH_INVALID = 0, 1, 2
@@ -123,59 +123,6 @@ class Criteria:
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
-
-
-def ground_points(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
-                  ground_height: float) -> np.ndarray:
-    """Ground point of each wrench (force, moment about ``about``), (..., 3) arrays.
-
-    ``p_x = c_x + (dz f_x - tau_y) / f_z``, ``p_y = c_y + (dz f_y + tau_x) / f_z``,
-    ``dz = h - c_z``; NaN where ``|f_z|`` is below :data:`MIN_NORMAL_FORCE`.
-    """
-    shape = np.broadcast_shapes(np.shape(force), np.shape(moment), np.shape(about))
-    f, m, c = (np.ascontiguousarray(np.broadcast_to(x, shape), dtype=float).reshape(-1, 3)
-               for x in (force, moment, about))
-    out = np.empty((len(f), 2))
-    kernels.ground_points_rows(f, m, c, float(ground_height), out)
-    return out.reshape(*shape[:-1], 2)
-
-
-def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row-wise minimum-norm ``x`` with ``x × b = c`` and the residual ``|b·c| / |b|``."""
-    b = np.ascontiguousarray(b, dtype=float).reshape(-1, 3)
-    c = np.ascontiguousarray(c, dtype=float).reshape(-1, 3)
-    x = np.empty_like(b)
-    residual = np.array([kernels.solve_cross(b[i], c[i], x[i]) for i in range(len(b))])
-    return x, residual
-
-
-def step_to_capture(zram: np.ndarray, zram_margin: np.ndarray, polygon: np.ndarray,
-                    counts: np.ndarray, com: np.ndarray, force: np.ndarray, sigma: np.ndarray,
-                    h: float) -> np.ndarray:
-    """Strategy 1, row-wise (derivation: :func:`.physics.step_to_capture`).
-
-    Args:
-        zram: (n, 2) ZRAM points [m].
-        zram_margin: (n,) their signed margins [m].
-        polygon: (n, H + 1, 2) padded, closed support polygons [m].
-        counts: (n,) vertex counts.
-        com: (n, 3) CoM [m].
-        force: (n, 3) support reaction R [N].
-        sigma: (n, 3) every other moment about G [N m].
-        h: Ground height [m].
-
-    Returns:
-        (n, 3) edge shifts ``d (k × e)``: zero where the ZRAM point is inside, NaN where
-        undefined.
-    """
-    polygon = np.ascontiguousarray(polygon, dtype=float)
-    com, force, sigma = (np.ascontiguousarray(x, dtype=float) for x in (com, force, sigma))
-    step = np.empty((len(zram), 3))
-    for i in range(len(zram)):
-        kernels.step_to_capture(float(zram[i, 0]), float(zram[i, 1]), float(zram_margin[i]),
-                                polygon[i], int(counts[i]), com[i], force[i], sigma[i],
-                                float(h), step[i])
-    return step
 
 
 def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,

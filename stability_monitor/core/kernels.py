@@ -59,16 +59,6 @@ def ground_point(fx: float, fy: float, fz: float, mx: float, my: float, cx: floa
 
 
 @njit(cache=True)
-def ground_points_rows(force: np.ndarray, moment: np.ndarray, about: np.ndarray, h: float,
-                       out: np.ndarray) -> None:
-    """:func:`ground_point` of each row of (N, 3) arrays into ``out`` (N, 2)."""
-    for i in range(force.shape[0]):
-        out[i, 0], out[i, 1] = ground_point(
-            force[i, 0], force[i, 1], force[i, 2], moment[i, 0], moment[i, 1],
-            about[i, 0], about[i, 1], about[i, 2], h)
-
-
-@njit(cache=True)
 def convex_hull_into(points: np.ndarray, count: int, out: np.ndarray) -> int:
     """Convex hull of ``points[:count]`` (Andrew's monotone chain) into ``out``.
 

@@ -1,7 +1,7 @@
 """The stability points and recovery strategies for one instant, with their derivations.
 
 These scalar functions are thin wrappers over the compiled row kernels of :mod:`.kernels`
-(through :mod:`.criteria`) that the monitor runs, so the tests that exercise them exercise
+that the monitor runs, so the tests that exercise them exercise
 production code.
 
 Conventions: world frame, z up, gravity ``(0, 0, -g)``, ground plane ``z = h``. A wrench is
@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import criteria
-from .geometry import close_polygon, signed_margins_batch
+from . import kernels
+from .geometry import close_polygon
 
 Z_AXIS = np.array([0.0, 0.0, 1.0])
 _ZERO3 = np.zeros(3)
@@ -56,9 +56,9 @@ def ground_point_of_wrench(force: np.ndarray, moment: np.ndarray, about: np.ndar
     Returns:
         Point ``(x, y)`` on the ground [m], or NaN when ``|f_z|`` is too small.
     """
-    points = criteria.ground_points(np.asarray(force)[None], np.asarray(moment)[None],
-                                    np.asarray(about)[None], ground_height)
-    return np.asarray(points[0])
+    f, m, c = (np.asarray(x, dtype=float) for x in (force, moment, about))
+    return np.array(kernels.ground_point(f[0], f[1], f[2], m[0], m[1], c[0], c[1], c[2],
+                                         float(ground_height)))
 
 
 def zram_point(com_in_world: np.ndarray, force: np.ndarray, ground_height: float) -> np.ndarray:
@@ -77,9 +77,10 @@ def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
         ``(x, residual)`` where residual = ``|b·c|/|b|`` is the unsolvable component of
         ``c`` along ``b``; NaN when ``b`` is zero.
     """
-    x, residual = criteria.solve_cross(np.asarray(b, dtype=float)[None],
-                                       np.asarray(c, dtype=float)[None])
-    return x[0], float(residual[0])
+    x = np.empty(3)
+    residual = kernels.solve_cross(np.ascontiguousarray(b, dtype=float),
+                                   np.ascontiguousarray(c, dtype=float), x)
+    return x, float(residual)
 
 
 def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.ndarray,
@@ -106,14 +107,15 @@ def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.n
         The shift vector in the world [m], shape (3,): zero when the ZRAM point is inside.
     """
     closed, counts = close_polygon(polygon)
-    zram = np.asarray(zram_xy, dtype=float)[None]
-    margin, _ = signed_margins_batch(zram[:, None, :], closed, counts)
-    step = criteria.step_to_capture(zram, margin[:, 0], closed, counts,
-                                    np.asarray(com_in_world, dtype=float)[None],
-                                    np.asarray(support_force, dtype=float)[None],
-                                    np.asarray(other_moment_about_com, dtype=float)[None],
-                                    ground_height)
-    return np.asarray(step[0])
+    vertices, count = np.ascontiguousarray(closed[0]), int(counts[0])
+    zx, zy = (float(x) for x in zram_xy)
+    margin, _, _ = kernels.signed_margin(zx, zy, vertices, count)
+    step = np.empty(3)
+    com, force, sigma = (np.ascontiguousarray(x, dtype=float) for x in (
+        com_in_world, support_force, other_moment_about_com))
+    kernels.step_to_capture(zx, zy, margin, vertices, count, com, force, sigma,
+                            float(ground_height), step)
+    return step
 
 
 def com_shift(total_force: np.ndarray, hgdot: np.ndarray) -> tuple[np.ndarray, float]:
