@@ -1,7 +1,8 @@
 """``stability-monitor analyze``: every criterion for every joint-state sample of a bag.
 
-The same :class:`~stability_monitor.core.InputAligner` and
-:class:`~stability_monitor.core.StabilityMonitor` as the live node, fed in log order.
+The live node's :class:`~stability_monitor.core.InputSession` and
+:class:`~stability_monitor.core.StabilityMonitor`, fed in log order with the log times as
+arrival times.
 """
 
 from __future__ import annotations
@@ -16,8 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .core import (
-    InputAligner,
-    InputError,
+    InputSession,
     JointStateSample,
     OdometrySample,
     Params,
@@ -127,58 +127,43 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     problems: Counter[str] = Counter()
-    failed = 0
     with InputBag(bag_path, params) as bag:
         robot = load_robot(params, urdf, bag)
         monitor = StabilityMonitor(robot, params)
-        aligner = InputAligner(params)
         total = bag.count(params.joint_states_topic)
         table = ResultTable(monitor.contact_names, capacity=total)
         writer = McapWriter(out_dir / 'stability.mcap') if write_bag else None
-        batch = monitor.new_batch(batch_size)
-        log_times: list[int] = []
 
-        def flush() -> None:
-            criteria = monitor.finish(batch)
+        def sink(criteria: Criteria, log_times: list[int]) -> None:
             table.add(criteria, monitor.contact_names)
             problems.update(summarize(criteria, monitor.contact_names))
             if writer is not None:
                 write_outputs(writer, criteria, log_times, params)
-            batch.clear()
-            log_times.clear()
             if progress is not None:
                 progress(len(table), total)
 
+        def report(category: str, detail: str, level: int) -> None:
+            problems[detail if category == 'sample skipped' else f'{category}: {detail}'] += 1
+
+        # The node's session on the log-time axis: what the node would have done had it
+        # received the messages when they were recorded.
+        session = InputSession(monitor, sink, report=report, capacity=batch_size,
+                               keep_failed_rows=True)
         with writer if writer is not None else nullcontext():
             for event in bag.events():
-                if event.kind != 'joints':
-                    if event.sample is None:  # undecodable
-                        problems[event.error] += 1
-                    elif isinstance(event.sample, WrenchSample):
-                        try:  # as the node: a wrench in an unknown frame is dropped on arrival
-                            monitor.check_wrench(event.contact, event.sample)
-                            aligner.add_wrench(event.contact, event.sample)
-                        except InputError as err:
-                            problems[f'{event.contact} wrench dropped: {err}'] += 1
-                    elif isinstance(event.sample, OdometrySample):
-                        aligner.add_odometry(event.sample)
-                    continue
-                joints = event.sample
-                try:
-                    if not isinstance(joints, JointStateSample):  # undecodable
-                        raise InputError(event.error)
-                    monitor.measure(aligner.sample(joints), batch)
-                except InputError as err:
-                    problems[str(err)] += 1
-                    failed += 1
-                    # Still a row: at its stamp, or when it was logged if unreadable.
-                    batch.failed(joints.stamp_ns if isinstance(joints, JointStateSample)
-                                 else event.log_time_ns)
-                log_times.append(event.log_time_ns)
-                if batch.size == batch.capacity:
-                    flush()
-            if batch.size:
-                flush()
+                sample, now = event.sample, event.log_time_ns
+                if isinstance(sample, JointStateSample):
+                    session.add_joint_state(sample, now)
+                elif isinstance(sample, WrenchSample):
+                    session.add_wrench(event.contact, sample, now)
+                elif isinstance(sample, OdometrySample):
+                    session.add_odometry(sample, now)
+                elif event.kind == 'joints':  # undecodable: still a row, at its log time
+                    session.add_undecodable_joint_state(event.error, now)
+                else:
+                    problems[event.error] += 1
+            session.finish()
+        failed = session.skipped
         damage = bag.damage
     csv = out_dir / 'stability.csv'
     table.write_csv(csv)

@@ -201,7 +201,7 @@ def test_unknown_wrench_frame_withholds_what_needs_that_wrench(tmp_path: Path) -
     assert info is not None
     counts = {info.channels[cid].topic: n
               for cid, n in info.statistics.channel_message_counts.items()}
-    assert counts['/stability_monitor/zmp'] == SAMPLES - 1
+    assert counts['/stability_monitor/zmp'] == SAMPLES - 2  # velocities differentiated
     assert '/stability_monitor/support_polygon' not in counts
     assert '/stability_monitor/cop' not in counts
 

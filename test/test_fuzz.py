@@ -287,7 +287,8 @@ def test_silence_is_reported_then_cleared(node) -> None:
     monitor_node._diagnostics_pub = diagnostics
     try:
         stamp = next(_EXAMPLE_START)
-        for which, raw in _fault(monitor_node, 'none', stamp):
+        for which, raw in _fault(monitor_node, 'none', stamp) + _fault(
+                monitor_node, 'none', stamp + 1_000_000):  # the filters restart: two samples
             _feed(monitor_node, which, raw)
         monitor_node._on_diagnostics_timer()
         assert diagnostics.published[-1][:2] == (0, 'running')
@@ -296,7 +297,7 @@ def test_silence_is_reported_then_cleared(node) -> None:
         level, message, _ = diagnostics.published[-1]
         assert level == 1
         assert message.startswith('no joint_states for 2.5 s: nothing to monitor')
-        for which, raw in _fault(monitor_node, 'none', stamp + 1_000_000):
+        for which, raw in _fault(monitor_node, 'none', stamp + 2_000_000):
             _feed(monitor_node, which, raw)
         monitor_node._on_diagnostics_timer()
         assert diagnostics.published[-1][:2] == (0, 'running')

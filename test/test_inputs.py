@@ -1,5 +1,5 @@
 """Input timing and degraded inputs through the path the node and ``analyze`` share:
-:class:`InputAligner` pairs the messages, :class:`StabilityMonitor` turns them into rows."""
+:class:`InputSession` pairs the messages, :class:`StabilityMonitor` turns them into rows."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from helpers import configuration, place_frame, standing_joints, wrench_in_frame
 from stability_monitor.core import (
-    InputAligner,
+    InputSession,
     JointStateSample,
     OdometrySample,
     RobotModel,
@@ -50,9 +50,14 @@ class Stream:
         return JointStateSample(stamp, names, self.robot.joint_positions_of(self.q),
                                 np.zeros(len(names)))
 
-    def odometry(self, stamp: int) -> OdometrySample:
-        return OdometrySample(stamp, self.q[:3].copy(), self.q[3:7].copy(), np.zeros(3),
-                              np.zeros(3))
+    def odometry(self, stamp: int, shift: float = 0.0) -> OdometrySample:
+        return OdometrySample(stamp, self.q[:3] + [shift, 0.0, 0.0], self.q[3:7].copy(),
+                              np.zeros(3), np.zeros(3))
+
+    @staticmethod
+    def robot_rotation_free_shift(force_in_sensor: np.ndarray) -> np.ndarray:
+        """Moment that moves a CoP 1 cm along the sensor's x (sensor axes level)."""
+        return np.cross(np.array([0.01, 0.0, 0.0]), force_in_sensor)
 
     def wrench(self, side: str, stamp: int, scale: float = 1.0,
                torque: np.ndarray | None = None) -> WrenchSample:
@@ -66,39 +71,81 @@ def stream(robot: RobotModel) -> Stream:
     return Stream(robot)
 
 
-def test_aligner_uses_stamps_within_the_timeout_on_either_side(stream: Stream,
-                                                               params: Params) -> None:
-    """A wrench (20 ms timeout) or odometry (50 ms) stamped a little before or after the
-    joint state is used; one further away on either side is not."""
+def _session(monitor: StabilityMonitor) -> tuple[InputSession, list[StabilityResult]]:
+    """A session whose rows are collected as results."""
+    results: list[StabilityResult] = []
+
+    def sink(criteria: object, arrivals: list[int]) -> None:
+        results.extend(monitor.result(criteria, i)  # type: ignore[arg-type]
+                       for i in range(len(arrivals)))
+    return InputSession(monitor, sink, keep_failed_rows=True), results
+
+
+def _feed(session: InputSession, kind: str, message: object, now: int) -> None:
+    if kind == 'joints':
+        assert isinstance(message, JointStateSample)
+        session.add_joint_state(message, now)
+    elif kind == 'odometry':
+        assert isinstance(message, OdometrySample)
+        session.add_odometry(message, now)
+    else:
+        assert isinstance(message, WrenchSample)
+        session.add_wrench(kind, message, now)
+
+
+def _run(monitor: StabilityMonitor, events: list[tuple[str, object]],
+         session: tuple[InputSession, list[StabilityResult]] | None = None
+         ) -> list[StabilityResult]:
+    """Feed the events, each arriving at its own stamp; every sample's result."""
+    inputs, results = session or _session(monitor)
+    start = len(results)
+    for kind, message in events:
+        _feed(inputs, kind, message, message.stamp_ns)  # type: ignore[attr-defined]
+    inputs.finish()
+    return results[start:]
+
+
+def test_inputs_are_used_within_their_timeout_and_never_from_a_later_cycle(
+        stream: Stream, monitor: StabilityMonitor, params: Params) -> None:
+    """After two regular 1 kHz cycles, the inputs of the third one come with an offset. A
+    wrench (20 ms timeout) or odometry (50 ms) stamped up to the timeout before the joint
+    state is used, or a little after it (0.3 ms: the same cycle, arriving after the joint
+    state); one stamped a cycle or more later, or beyond the timeout, is not."""
     assert params.wrench_timeout == pytest.approx(0.020)
     assert params.odometry_timeout == pytest.approx(0.050)
     t = 1_000 * MS
-    for offset_ms, used in ((0, True), (-19, True), (19, True), (-21, False), (21, False),
-                            (-60_000, False), (60_000, False)):
-        aligner = InputAligner(params)
-        aligner.add_wrench('left_foot', stream.wrench('left', t + offset_ms * MS))
-        aligner.add_odometry(stream.odometry(t + offset_ms * 5 // 2 * MS))
-        sample = aligner.sample(stream.joints(t))
-        assert (sample.wrenches['left_foot'] is not None) is used, offset_ms
-        assert (sample.odometry is not None) is used, offset_ms
-        assert sample.wrenches['right_foot'] is None  # never received
-
-
-def _run(monitor: StabilityMonitor, aligner: InputAligner,
-         events: list[tuple[str, object]]) -> list[StabilityResult]:
-    results = []
-    for kind, message in events:
-        if kind == 'joints':
-            assert isinstance(message, JointStateSample)
-            results.append(monitor.update(aligner.sample(message)))
-        elif kind == 'odometry':
-            assert isinstance(message, OdometrySample)
-            aligner.add_odometry(message)
-        else:
-            assert isinstance(message, WrenchSample)
-            monitor.check_wrench(kind, message)
-            aligner.add_wrench(kind, message)
-    return results
+    cases = ((0, True), (-19_000, True), (300, True), (-21_000, False), (19_000, False),
+             (-60_000_000, False), (60_000_000, False))
+    for wrench_us, used in cases:
+        for kind in ('left_foot', 'odometry'):
+            # The odometry's timeout is 2.5 times longer.
+            offset_us = wrench_us if kind == 'left_foot' or abs(wrench_us) < 1000 \
+                else wrench_us * 5 // 2
+            monitor.reset()
+            session, results = _session(monitor)
+            history = _tick(stream, t - 2 * MS) + _tick(stream, t - MS)
+            for name, message in history:
+                _feed(session, name, message, message.stamp_ns)  # type: ignore[attr-defined]
+            force, moment = stream.wrench_of['left']
+            marked = moment + stream.robot_rotation_free_shift(force)  # CoP 1 cm forward
+            late = (stream.wrench('left', t + offset_us * 1000, torque=marked)
+                    if kind == 'left_foot'
+                    else stream.odometry(t + offset_us * 1000, shift=0.01))
+            on_time = [(name, m) for name, m in _tick(stream, t, joints_first=True)
+                       if name != kind]
+            for name, message in on_time + [(kind, late)]:  # all within the cycle
+                _feed(session, name, message, t)
+            session.finish()
+            result = results[-1]
+            assert result.stamp_ns == t
+            if kind == 'odometry':
+                assert (result.level < 2 and bool(np.isclose(
+                    result.com[0], stream.com[0] + 0.01, atol=1e-9))) is used, (kind, offset_us)
+            else:
+                assert result.level < 2, (kind, offset_us)
+                marked_cop = stream.cop['left'] + [0.01, 0.0]
+                assert np.allclose(result.cop_per_contact['left_foot'], marked_cop,
+                                   atol=1e-6) is used, (kind, offset_us)
 
 
 def _tick(stream: Stream, stamp: int, feet: tuple[str, ...] = FEET,
@@ -124,7 +171,7 @@ def test_wrench_dropout_is_withheld_and_flagged_within_twice_the_timeout(
     events = []
     for k in range(250):
         events += _tick(stream, k * MS, ('right',) if stop <= k < back else FEET)
-    results = _run(monitor, InputAligner(params), events)
+    results = _run(monitor, events)
     timeout_ms = round(params.wrench_timeout * 1000)
     for k, result in enumerate(results[1:], start=1):
         stale = k - (stop - 1) > timeout_ms and k < back
@@ -149,40 +196,58 @@ def test_wrench_dropout_is_withheld_and_flagged_within_twice_the_timeout(
 
 def test_bag_loop_does_not_use_wrenches_from_the_end_of_the_previous_pass(
         stream: Stream, monitor: StabilityMonitor, params: Params) -> None:
-    """A bag replayed in a loop: stamps jump back from 50 ms to 0 and, this time, the joint
-    state comes before the wrenches. The wrenches stamped 50 ms are not used for the
-    joint state stamped 0 (they are 50 ms in its future); until a wrench arrives the
-    contact state is unknown, so no support polygon and no margin are claimed."""
+    """A bag replayed in a loop: stamps jump back from 49 ms to 0 and, this time, the joint
+    state comes after the odometry but before the wrenches. The wrenches of the previous
+    pass (the old time line) are never used for the joint state stamped 0: it waits for
+    the new pass's wrenches (marked here: their CoP is 1 cm forward) and uses them when
+    they come within sync_timeout; when they come later, the contact state is unknown, so
+    no CoP, support polygon or margin is claimed."""
     events = []
     for k in range(50):
         events += _tick(stream, k * MS)
-    first_pass = _run(monitor, InputAligner(params), events)
-    aligner = InputAligner(params)
-    looped = _run(monitor, aligner, events + _tick(stream, 0, joints_first=True)
-                  + _tick(stream, MS, joints_first=True) + _tick(stream, 2 * MS))
-    restart = looped[50]
-    assert 'time jumped backwards: filters reset' in _messages(restart)
-    assert np.isnan(restart.cop).all()
-    assert np.isnan(list(restart.margins.values())).all()
-    assert len(restart.support_polygon) == 0
-    assert any(m.startswith('support contact state unknown') for m in _messages(restart))
-    # One joint state later the wrenches of the new pass are there: all is known again.
-    assert np.allclose(looped[51].cop, first_pass[1].cop, atol=1e-12)
-    assert looped[51].contacts == ('left_foot', 'right_foot')
-    assert np.isfinite(looped[52].margins['zmp'])
+    first_pass = _run(monitor, events)
+    marked = {side: stream.wrench(side, 0, torque=stream.wrench_of[side][1]
+                                  + stream.robot_rotation_free_shift(stream.wrench_of[side][0]))
+              for side in FEET}
+    marked_cop = (stream.cop['left'] + stream.cop['right']) / 2 + [0.01, 0.0]
+    for arrival, in_time in ((MS, True), (3 * MS, False)):  # sync_timeout: 2 ms
+        session, results = _session(monitor)
+        for kind, message in events:
+            _feed(session, kind, message, message.stamp_ns)
+        _feed(session, 'odometry', stream.odometry(0), 0)
+        _feed(session, 'joints', stream.joints(0), 0)
+        for side in FEET:
+            _feed(session, f'{side}_foot', marked[side], arrival)
+        for kind, message in _tick(stream, MS) + _tick(stream, 2 * MS):
+            _feed(session, kind, message, arrival + message.stamp_ns)
+        session.finish()
+        restart = results[50]
+        assert 'time jumped backwards: filters reset' in _messages(restart)
+        if in_time:
+            assert np.allclose(restart.cop, marked_cop, atol=1e-9)
+            assert restart.contacts == ('left_foot', 'right_foot')
+            continue
+        assert np.isnan(restart.cop).all()
+        assert np.isnan(list(restart.margins.values())).all()
+        assert len(restart.support_polygon) == 0
+        assert any(m.startswith('support contact state unknown') for m in _messages(restart))
+        # One joint state later the wrenches of the new pass are there: all is known again.
+        assert np.allclose(results[51].cop, first_pass[1].cop, atol=1e-12)
+        assert results[51].contacts == ('left_foot', 'right_foot')
+        assert np.isfinite(results[52].margins['zmp'])
 
 
 def test_a_foot_in_the_air_has_no_cop(stream: Stream, monitor: StabilityMonitor,
                                       params: Params) -> None:
     """The left foot lifted: its sensor reads noise (2 N, a small torque) or exactly zero.
     Its own CoP is undefined (not f/~0), the total CoP is the right foot's."""
-    aligner = InputAligner(params)
+    session = _session(monitor)
     for k, (scale, torque) in enumerate([(1.0, None), (0.02, np.array([0.3, -0.2, 0.01])),
                                          (0.0, np.zeros(3)), (0.0, np.zeros(3))]):
         events = [('left_foot', stream.wrench('left', k * MS, scale, torque)),
                   ('right_foot', stream.wrench('right', k * MS, 1.0 if scale == 1.0 else 2.0)),
                   ('odometry', stream.odometry(k * MS)), ('joints', stream.joints(k * MS))]
-        result = _run(monitor, aligner, events)[0]
+        result = _run(monitor, events, session)[0]
     assert result.contacts == ('right_foot',)
     assert np.isnan(result.cop_per_contact['left_foot']).all()
     assert np.allclose(result.cop_per_contact['right_foot'], stream.cop['right'], atol=1e-9)

@@ -24,7 +24,7 @@ from stability_monitor.core import load_params
 from stability_monitor.io.bag import TYPESTORE
 from stability_monitor.outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS
 from stability_monitor.sim.humanoid import HumanoidSim
-from stability_monitor.sim.record import record
+from stability_monitor.sim.record import Timing, record
 from stability_monitor.sim.scenario import Scenario
 
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
@@ -48,13 +48,13 @@ def _triple(msg: object) -> np.ndarray:
     return np.array([v.x, v.y, v.z])
 
 
-def _record(folder: Path, seconds: float):
+def _record(folder: Path, seconds: float, timing: Timing | None = None):
     params = load_params(PARAMS)
     sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames={
         'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'})
     urdf_text = Path(params.robot_description_file).read_text()
     recording = record(sim, Scenario('single_support', sim.joint_names), folder / 'bag',
-                       params, duration=seconds, robot_description=urdf_text)
+                       params, duration=seconds, robot_description=urdf_text, timing=timing)
     summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_plot=False)
     return folder, recording, summary
 
@@ -67,8 +67,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.fixture(scope='module')
 def recorded_short(tmp_path_factory: pytest.TempPathFactory):
-    """4 s (standing, swaying, weight shift) for the every-topic comparison."""
-    return _record(tmp_path_factory.mktemp('live_short'), SHORT_SECONDS)
+    """4 s (standing, swaying, weight shift) for the every-topic comparison, published as
+    a stack that sends each cycle's joint state before its wrenches and odometry."""
+    return _record(tmp_path_factory.mktemp('live_short'), SHORT_SECONDS,
+                   Timing(joints_first=True))
 
 
 def _replay(folder: Path, topics: dict, rate: float, seconds: float, *node_args: str):

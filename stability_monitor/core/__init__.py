@@ -10,15 +10,16 @@ from .errors import (
 from .model import RobotModel
 from .monitor import MARGIN_POINTS, StabilityMonitor, StabilityResult
 from .params import ContactParams, Params, load_params, params_from_flat
-from .samples import InputAligner, JointStateSample, OdometrySample, Sample, WrenchSample
+from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
+from .session import InputSession
 
 __all__ = [
     'MARGIN_POINTS',
     'ConfigError',
     'ContactParams',
-    'InputAligner',
     'InputError',
     'InputMismatchError',
+    'InputSession',
     'JointStateSample',
     'ModelError',
     'OdometrySample',

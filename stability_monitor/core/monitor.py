@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .base_state import OdometryBase
 from .criteria import (
     ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
@@ -35,14 +36,13 @@ from .errors import ConfigError, InputError, InputMismatchError, ModelError
 from .filters import ContactDetector, Differentiator
 from .model import RobotModel, check_finite
 from .params import ContactParams, Params
-from .samples import OdometrySample, Sample, WrenchSample
+from .samples import Sample, WrenchSample
 
 #: Inputs beyond these are rejected as implausible (a corrupt message, a unit error).
 MAX_JOINT_POSITION = 1e4  # [rad or m]
 MAX_JOINT_VELOCITY = 1e4  # [rad/s or m/s]
 MAX_FORCE = 1e5  # [N]
 MAX_TORQUE = 1e5  # [N m]
-MAX_BASE_SPEED = 1e3  # [m/s, rad/s] and [m] for the position
 
 #: A joint state stamped at most this much before the previous one is a late (reordered)
 #: message and is skipped; further back, time jumped (a bag loop, a clock reset) [ns].
@@ -131,41 +131,6 @@ class _Contact:
     wrench_frames: dict[str, int] = field(default_factory=dict)
 
 
-def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Free-flyer ``q[0:7]`` and ``v[0:6]`` of the root from odometry of a rigid base frame.
-
-    The odometry gives the pose of frame ``B`` (rigid on the root ``r``) in the world and
-    its twist in ``B`` axes (ROS convention: twist in ``child_frame_id``). Pinocchio's
-    free-flyer stores ``oMr`` and the root twist in root axes, so
-    ``oMr = oMB · (rMB)^-1`` and ``v_r = rMB · v_B`` (adjoint action of the constant
-    placement ``rMB``).
-
-    Raises:
-        InputError: NaN or a quaternion far from unit norm.
-    """
-    values = [*odometry.position_in_world.tolist(), *odometry.orientation_in_world.tolist(),
-              *odometry.linear_velocity_in_base.tolist(),
-              *odometry.angular_velocity_in_base.tolist()]
-    if not all(map(math.isfinite, values)):
-        raise InputError('odometry holds NaN or Inf')
-    if max(map(abs, values)) > MAX_BASE_SPEED:
-        raise InputError('odometry beyond 1000 m or 1000 m/s: implausible')
-    x, y, z, w = values[3:7]
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if abs(norm - 1.0) > 1e-3:
-        raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
-    if frame_in_root.isIdentity():  # the odometry is of the root itself (the usual case)
-        pose = np.array([*values[:3], x / norm, y / norm, z / norm, w / norm])
-        return pose, np.array(values[7:])
-    rotation = pin.Quaternion(w / norm, x / norm, y / norm, z / norm).matrix()
-    world_to_frame = pin.SE3(rotation, odometry.position_in_world)
-    world_to_root = world_to_frame * frame_in_root.inverse()
-    twist = frame_in_root.act(pin.Motion(odometry.linear_velocity_in_base,
-                                         odometry.angular_velocity_in_base))
-    return pin.SE3ToXYZQUAT(world_to_root), twist.vector
-
-
 def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
                  ) -> Iterator[tuple[int, str, Any]]:
     """Every diagnostic a row can carry: ``(level, message, whether it does)``.
@@ -177,7 +142,8 @@ def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
     ok = flags & FAILED == 0
     yield ERROR, 'sample could not be processed', flags & FAILED != 0
     yield WARN, 'time jumped backwards: filters reset', flags & TIME_JUMP != 0
-    yield WARN, 'accelerations not known yet (first sample)', flags & ACCELERATION_UNKNOWN != 0
+    yield (WARN, 'accelerations not known yet (filters starting)',
+           flags & ACCELERATION_UNKNOWN != 0)
     for name, state in zip(contacts, states, strict=True):
         yield WARN, f'{name}: wrench missing or stale', (state == WRENCH_MISSING) & ok
         yield WARN, f'{name}: wrench holds NaN/Inf or absurd values', state == WRENCH_INVALID
@@ -263,6 +229,12 @@ class StabilityMonitor:
                                      if c.params.support)
         self._velocity_filter = Differentiator(params.acceleration_cutoff)
         self._acceleration_filter = Differentiator(params.acceleration_cutoff)
+        self._odometry_base = OdometryBase(
+            self.base_in_root, params.acceleration_cutoff,
+            round(params.odometry_timeout * 1e9),
+            twist_in_world=params.base.twist_frame == 'world')
+        self._gap_ns = round(params.joint_state_timeout * 1e9)
+        self.key_joints = self._support_chain_joints()
         self._last_stamp: int | None = None
         self._stance_anchor: tuple[int, pin.SE3] | None = None  # (contact index, oMsole)
         self._single = self.new_batch(1)
@@ -281,10 +253,24 @@ class StabilityMonitor:
         """Forget filter and contact history (after a jump back in time)."""
         self._velocity_filter.reset()
         self._acceleration_filter.reset()
+        self._odometry_base.reset()
         for contact in self.contacts:
             contact.detector.reset()
         self._last_stamp = None
         self._stance_anchor = None
+
+    def _support_chain_joints(self) -> frozenset[str]:
+        """Names of the joints between the root and the support contacts' frames."""
+        model = self.model
+        names: set[str] = set()
+        for contact in self.contacts:
+            if not contact.params.support:
+                continue
+            joint = model.frames[contact.frame_id].parentJoint
+            while joint > 1:  # 0 is the universe, 1 the free flyer
+                names.add(str(model.names[joint]))
+                joint = model.parents[joint]
+        return frozenset(names)
 
     def check_wrench(self, contact: str, wrench: WrenchSample) -> None:
         """Check a wrench's frame against the URDF before it is kept.
@@ -433,19 +419,30 @@ class StabilityMonitor:
             wrench_state.append(state)
 
         stance_mode = self.params.base.source == 'stance_foot'
+        odometry = sample.odometry
         if not stance_mode:
-            if sample.odometry is None:
+            if odometry is None:
                 raise InputError('no odometry within odometry_timeout (base.source: odometry)')
-            q[:7], v[:6] = odometry_to_base(sample.odometry, self.base_in_root)
+            odometry_pose, odometry_twist = self._odometry_base.convert(odometry)
 
         # From here on the sample is accepted: state changes.
         if jumped:
             self.reset()
             self.time_jumps += 1
             flags |= TIME_JUMP
+        elif dt * 1e9 > self._gap_ns:  # joint states stopped for a while: start again
+            self._velocity_filter.reset()
+            self._acceleration_filter.reset()
+        velocity_known = True
         if not use_message:
             rates = self._velocity_filter.update(self.robot.joint_positions_of(q), dt)
+            velocity_known = rates is not None
             v[mapping.idx_v] = 0.0 if rates is None else rates
+        base_acceleration = None
+        if not stance_mode:
+            assert odometry is not None
+            q[:7], v[:6], base_acceleration = self._odometry_base.at(
+                odometry, odometry_pose, odometry_twist, stamp)
 
         # Contact states from the normal force along each contact frame's z axis. The
         # relative rotation of wrench frame and contact frame does not depend on the base.
@@ -466,24 +463,30 @@ class StabilityMonitor:
             normal_force.append(fn)
             active.append(contact.detector.update(fn))
 
+        # Accelerations: differentiate the velocities (for the free-flyer, a = d/dt of the
+        # body twist). With odometry the base part comes from its own stamps; a velocity
+        # not known yet is not differentiated (a zero would give an absurd acceleration).
+        a = None
         if stance_mode:
             v = self._stance_base(q, v, active, normal_force)
-
-        # Accelerations: differentiate v (for the free-flyer, a = d/dt of the body twist).
-        acceleration = self._acceleration_filter.update(v, dt)
-        a = None if acceleration is None else acceleration.copy()
-        if stance_mode and a is not None:
+            if velocity_known:
+                acceleration = self._acceleration_filter.update(v, dt)
+                a = None if acceleration is None else acceleration.copy()
             stance = self._stance_index(active, normal_force)
-            if stance is not None:
+            if a is not None and stance is not None:
                 _, a = self._fixed_frame_motion(self.fixed_data, q, v[6:], a[6:],
                                                 self.contacts[stance].frame_id)
+        elif velocity_known:
+            joint_acceleration = self._acceleration_filter.update(v[6:], dt)
+            if joint_acceleration is not None and base_acceleration is not None:
+                a = np.concatenate([base_acceleration, joint_acceleration])
         self._last_stamp = stamp
         # A contact without a usable wrench is not reported active (its detector keeps the
         # last state for the hysteresis once wrenches come back).
         reported = [is_active and wrench is not None
                     for is_active, wrench in zip(active, wrench_of, strict=True)]
         self._fill(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
-                   stance_fixed=stance_mode)
+                   stance_fixed=stance_mode, velocity_known=velocity_known)
 
     def evaluate(self, stamp_ns: int, q: np.ndarray, v: np.ndarray, a: np.ndarray | None,
                  wrenches: list[WrenchSample | None], active: list[bool]) -> StabilityResult:
@@ -511,8 +514,12 @@ class StabilityMonitor:
 
     def _fill(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
               a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
-              flags: int, wrench_state: list[int], *, stance_fixed: bool = False) -> None:
+              flags: int, wrench_state: list[int], *, stance_fixed: bool = False,
+              velocity_known: bool = True) -> None:
         """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
+
+        ``velocity_known`` false (differentiated joint velocities, first sample): ``v`` is
+        a placeholder, so ``H_G``, the CoM velocity and the capture point are undefined.
 
         ``stance_fixed``: ``v`` and ``a`` already hold the active support sole at rest
         (``base.source: stance_foot``), so in single support they are the FRI's
@@ -532,8 +539,12 @@ class StabilityMonitor:
         batch.active[i] = active
         batch.wrench_state[i] = wrench_state
         batch.com[i] = data.com[0]
-        batch.hg[i] = data.hg.angular
-        batch.com_velocity[i] = data.hg.linear / self.mass
+        if velocity_known:
+            batch.hg[i] = data.hg.angular
+            batch.com_velocity[i] = data.hg.linear / self.mass
+        else:
+            batch.hg[i] = np.nan
+            batch.com_velocity[i] = np.nan
         for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
             if wrench is None:
                 batch.force[i, k] = np.nan

@@ -25,6 +25,7 @@ from .errors import ConfigError
 NODE_NAME = 'stability_monitor'
 BASE_SOURCES = ('odometry', 'stance_foot')
 VELOCITY_SOURCES = ('auto', 'message', 'differentiate')
+TWIST_FRAMES = ('child', 'world')
 
 
 @dataclass(frozen=True)
@@ -63,11 +64,14 @@ class BaseParams:
         odometry_topic: Topic of the ``nav_msgs/Odometry`` input.
         frame: URDF link whose pose the odometry reports; must be rigidly attached to the
             URDF root link.
+        twist_frame: Axes of the odometry twist: ``child`` (``child_frame_id``, the ROS
+            convention) or ``world`` (bridges that publish the world-axes twist).
     """
 
     source: str = 'odometry'
     odometry_topic: str = 'odom'
     frame: str = 'base_link'
+    twist_frame: str = 'child'
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,10 @@ class Params:
         contact_release_ratio: A contact is released when its normal force falls below this
             fraction of its threshold (hysteresis).
         publish_every: Publish one result out of this many samples (node only).
+        sync_timeout: Longest a joint state waits for the inputs of its stamp that publish
+            at its rate [s] (live: since it arrived; ``analyze``: on the log-time axis).
+        joint_state_timeout: Joints carried by another ``joint_states`` publisher (a hand
+            driver) are used when their latest message is at most this old [s].
     """
 
     contacts: tuple[ContactParams, ...]
@@ -109,6 +117,8 @@ class Params:
     acceleration_cutoff: float = 50.0
     contact_release_ratio: float = 0.6
     publish_every: int = 1
+    sync_timeout: float = 0.002
+    joint_state_timeout: float = 0.1
 
     def contact(self, name: str) -> ContactParams:
         """The contact called ``name``."""
@@ -127,6 +137,7 @@ _TOP_KEYS: dict[str, type] = {
     'base.source': str,
     'base.odometry_topic': str,
     'base.frame': str,
+    'base.twist_frame': str,
     'contacts': list,
     'wrench_timeout': float,
     'odometry_timeout': float,
@@ -135,6 +146,8 @@ _TOP_KEYS: dict[str, type] = {
     'acceleration_cutoff': float,
     'contact_release_ratio': float,
     'publish_every': int,
+    'sync_timeout': float,
+    'joint_state_timeout': float,
 }
 _CONTACT_KEYS: dict[str, type] = {
     'frame': str,
@@ -155,6 +168,7 @@ DESCRIPTIONS: dict[str, str] = {
     'base.source': 'odometry | stance_foot (stance sole assumed flat and fixed)',
     'base.odometry_topic': 'nav_msgs/Odometry of base.frame',
     'base.frame': 'URDF link whose pose the odometry reports (rigid on the root link)',
+    'base.twist_frame': 'child | world: axes of the odometry twist (ROS: child_frame_id)',
     'contacts': 'contact names; each has <name>.frame, .wrench_topic, .sole_vertices, ...',
     'wrench_timeout': 'a wrench stamped further than this from the joint state counts as '
                       'missing [s]',
@@ -165,6 +179,9 @@ DESCRIPTIONS: dict[str, str] = {
     'acceleration_cutoff': 'low-pass cut-off of differentiated velocities [Hz]',
     'contact_release_ratio': 'a contact is released below this fraction of its threshold',
     'publish_every': 'publish one result out of this many samples',
+    'sync_timeout': 'longest a joint state waits for the inputs of its stamp [s]',
+    'joint_state_timeout': 'joints of another joint_states publisher are used up to this '
+                           'age [s]',
     '<c>.frame': 'URDF frame on the contact surface, z along its normal',
     '<c>.wrench_topic': 'geometry_msgs/WrenchStamped the environment exerts on the robot',
     '<c>.sole_vertices': 'sole polygon x1, y1, x2, y2, ... in <c>.frame [m], convex',
@@ -192,6 +209,7 @@ def as_flat(params: Params) -> dict[str, Any]:
         'world_frame': params.world_frame, 'gravity': params.gravity,
         'ground_height': params.ground_height, 'base.source': params.base.source,
         'base.odometry_topic': params.base.odometry_topic, 'base.frame': params.base.frame,
+        'base.twist_frame': params.base.twist_frame,
         'contacts': [c.name for c in params.contacts],
         'wrench_timeout': params.wrench_timeout, 'odometry_timeout': params.odometry_timeout,
         'joint_states_topic': params.joint_states_topic,
@@ -199,6 +217,8 @@ def as_flat(params: Params) -> dict[str, Any]:
         'acceleration_cutoff': params.acceleration_cutoff,
         'contact_release_ratio': params.contact_release_ratio,
         'publish_every': params.publish_every,
+        'sync_timeout': params.sync_timeout,
+        'joint_state_timeout': params.joint_state_timeout,
     }
     for c in params.contacts:
         flat[f'{c.name}.frame'] = c.frame
@@ -342,6 +362,8 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
         source=_choice('base.source', values.get('base.source', 'odometry'), BASE_SOURCES),
         odometry_topic=values.get('base.odometry_topic', 'odom'),
         frame=values.get('base.frame', 'base_link'),
+        twist_frame=_choice('base.twist_frame', values.get('base.twist_frame', 'child'),
+                            TWIST_FRAMES),
     )
     publish_every = values.get('publish_every', 1)
     if publish_every < 1:
@@ -363,6 +385,9 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
         contact_release_ratio=_positive('contact_release_ratio',
                                         values.get('contact_release_ratio', 0.6), upper=1.0),
         publish_every=publish_every,
+        sync_timeout=_positive('sync_timeout', values.get('sync_timeout', 0.002)),
+        joint_state_timeout=_positive('joint_state_timeout',
+                                      values.get('joint_state_timeout', 0.1)),
     )
 
 

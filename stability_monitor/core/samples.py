@@ -1,8 +1,8 @@
-"""ROS-free input samples and their time alignment, shared by the node and ``analyze``.
+"""ROS-free input samples, shared by the node and ``analyze``.
 
 Messages become these plain records at the edge (the node's callbacks, the bag reader);
-:class:`InputAligner` then pairs each joint-state sample with the latest odometry and
-wrenches, exactly the same way live and offline.
+:class:`~.session.InputSession` then pairs each joint-state sample with the odometry and
+wrenches of its stamp, exactly the same way live and offline.
 """
 
 from __future__ import annotations
@@ -10,8 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from .params import Params
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +55,10 @@ class OdometrySample:
         position_in_world: Base frame origin in the world [m].
         orientation_in_world: Base frame orientation, quaternion (x, y, z, w).
         linear_velocity_in_base: Velocity of the base origin, in base axes [m/s].
-        angular_velocity_in_base: Angular velocity of the base, in base axes [rad/s].
+        angular_velocity_in_base: Angular velocity of the base, in base axes [rad/s]
+            (in world axes with ``base.twist_frame: world``, as the linear velocity).
+        frame_id: ``header.frame_id`` (the world frame; empty: not said).
+        child_frame_id: ``child_frame_id`` (the base frame; empty: not said).
     """
 
     stamp_ns: int
@@ -65,6 +66,8 @@ class OdometrySample:
     orientation_in_world: np.ndarray
     linear_velocity_in_base: np.ndarray
     angular_velocity_in_base: np.ndarray
+    frame_id: str = ''
+    child_frame_id: str = ''
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,57 +75,13 @@ class Sample:
     """One time-aligned input of the monitor.
 
     Attributes:
-        joints: The joint-state sample that defines the instant.
-        odometry: Latest odometry stamped within ``odometry_timeout`` of the joints, or None.
-        wrenches: Per contact name, the latest wrench stamped within ``wrench_timeout``, or
-            None when it is missing or stale.
+        joints: The joint-state sample that defines the instant (every model joint).
+        odometry: The odometry message nearest to the joints' stamp within
+            ``odometry_timeout``, or None; the monitor brings it to the joints' stamp.
+        wrenches: Per contact name, the wrench nearest to the joints' stamp within
+            ``wrench_timeout``, or None when it is missing or stale.
     """
 
     joints: JointStateSample
     odometry: OdometrySample | None
     wrenches: dict[str, WrenchSample | None] = field(default_factory=dict)
-
-
-class InputAligner:
-    """Keep the latest odometry and wrenches; pair them with each joint-state sample.
-
-    An odometry or wrench sample is used for a joint-state sample at time ``t`` when its
-    header stamp is within ``timeout`` of ``t``, before or after (the sensors are not
-    synchronised, so a slightly newer stamp is fine; one far in the future is as unusable
-    as a stale one: after a bag loops, the last wrench before the loop is stamped up to the
-    bag's length after the first joint states of the next pass). Messages are fed in
-    arrival order (live) or log order (bags), which is what makes the node and ``analyze``
-    agree.
-
-    Args:
-        params: The monitor parameters (topics, timeouts).
-    """
-
-    def __init__(self, params: Params) -> None:
-        self._contacts = tuple(c.name for c in params.contacts)
-        self._wrench_timeout_ns = round(params.wrench_timeout * 1e9)
-        self._odometry_timeout_ns = round(params.odometry_timeout * 1e9)
-        self._odometry: OdometrySample | None = None
-        self._wrenches: dict[str, WrenchSample] = {}
-
-    def add_odometry(self, odometry: OdometrySample) -> None:
-        """Remember the latest odometry."""
-        self._odometry = odometry
-
-    def add_wrench(self, contact: str, wrench: WrenchSample) -> None:
-        """Remember the latest wrench of ``contact``."""
-        self._wrenches[contact] = wrench
-
-    def sample(self, joints: JointStateSample) -> Sample:
-        """The aligned sample for ``joints``."""
-        t = joints.stamp_ns
-        odometry = self._odometry
-        if odometry is not None and abs(t - odometry.stamp_ns) > self._odometry_timeout_ns:
-            odometry = None
-        wrenches: dict[str, WrenchSample | None] = {}
-        for name in self._contacts:
-            wrench = self._wrenches.get(name)
-            if wrench is not None and abs(t - wrench.stamp_ns) > self._wrench_timeout_ns:
-                wrench = None
-            wrenches[name] = wrench
-        return Sample(joints=joints, odometry=odometry, wrenches=wrenches)

@@ -11,14 +11,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from ..core.errors import StabilityMonitorError
 from ..core.params import Params
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
-from .cdr import CdrError, JointStateDecoder, decode_odometry, decode_wrench_stamped
+from .cdr import CdrError
+from .decode import InputDecoder
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -280,51 +280,21 @@ class InputBag:
         joint_topic = absolute(params.joint_states_topic)
         odom_topic = absolute(params.base.odometry_topic)
         contact_of = {absolute(c.wrench_topic): c.name for c in params.contacts}
-        decode_joints = JointStateDecoder()
+        decoder = InputDecoder()
+        decode = {'joints': decoder.joints, 'odometry': decoder.odometry,
+                  'wrench': decoder.wrench}
         try:
-            for topic, msgtype, log_time, raw in self.source.messages(
+            for topic, _, log_time, raw in self.source.messages(
                     {joint_topic, odom_topic, *contact_of}):
                 kind = ('joints' if topic == joint_topic else
                         'odometry' if topic == odom_topic else 'wrench')
                 contact = contact_of.get(topic, '')
                 try:
-                    if kind == 'joints':
-                        yield InputEvent(kind, log_time, decode_joints(raw))
-                    elif kind == 'odometry':
-                        yield InputEvent(kind, log_time, decode_odometry(raw)[0])
-                    else:
-                        yield InputEvent(kind, log_time, decode_wrench_stamped(raw), contact)
-                except CdrError:
-                    yield _generic(kind, contact, msgtype, topic, log_time, raw)
+                    yield InputEvent(kind, log_time, decode[kind](raw), contact)
+                except CdrError as err:
+                    yield InputEvent(kind, log_time, None, contact, error=f'{err} (on {topic})')
         except Exception as err:  # truncated files surface as various rosbags/mcap errors
             raise BagError(f'cannot read bag {self.path}: {err}') from err
-
-
-def _generic(kind: str, contact: str, msgtype: str, topic: str, log_time: int,
-             raw: bytes) -> InputEvent:
-    """Decode with ``rosbags``' generic deserialiser (for what the fast decoders refuse)."""
-    try:
-        msg: Any = TYPESTORE.deserialize_cdr(raw, msgtype)
-    except Exception as err:  # rosbags raises several unrelated types
-        return InputEvent(kind, log_time, None, contact,
-                          error=f'cannot decode a {msgtype} message on {topic}: {err}')
-    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    if kind == 'joints':
-        velocity = np.asarray(msg.velocity, dtype=float)
-        return InputEvent(kind, log_time, JointStateSample(
-            stamp, tuple(msg.name), np.asarray(msg.position, dtype=float),
-            velocity if len(velocity) else None))
-    if kind == 'odometry':
-        p, o = msg.pose.pose.position, msg.pose.pose.orientation
-        t = msg.twist.twist
-        return InputEvent(kind, log_time, OdometrySample(
-            stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]),
-            np.array([t.linear.x, t.linear.y, t.linear.z]),
-            np.array([t.angular.x, t.angular.y, t.angular.z])))
-    w = msg.wrench
-    return InputEvent(kind, log_time, WrenchSample(
-        stamp, msg.header.frame_id, np.array([w.force.x, w.force.y, w.force.z]),
-        np.array([w.torque.x, w.torque.y, w.torque.z])), contact)
 
 
 class McapWriter:

@@ -143,7 +143,7 @@ def decode_odometry(buf: bytes | memoryview) -> tuple[OdometrySample, str, str]:
     except (struct.error, ValueError) as err:
         raise CdrError(f'truncated Odometry: {err}') from err
     sample = OdometrySample(stamp, pose[:3].copy(), pose[3:7].copy(), twist[:3].copy(),
-                            twist[3:6].copy())
+                            twist[3:6].copy(), frame, child)
     return sample, frame, child
 
 

@@ -1,9 +1,10 @@
 """``stability_monitor_node``: the live monitor, a thin rclpy shell around the core.
 
-Inputs arrive as serialized messages (``raw=True``) and are decoded by the same CDR
-decoders as ``analyze``; :class:`~stability_monitor.core.InputAligner` pairs them exactly
-as ``analyze`` does, and :meth:`StabilityMonitor.update` computes the result. Outputs are
-encoded straight to CDR and published as bytes.
+Inputs arrive as serialized messages (``raw=True``) and are decoded by the same decoder
+as ``analyze``; each goes with its arrival time into the same
+:class:`~stability_monitor.core.InputSession` as ``analyze`` uses, which pairs them by
+stamp and measures the samples. Outputs are encoded straight to CDR and published as
+bytes.
 """
 
 from __future__ import annotations
@@ -37,22 +38,16 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import (
-    InputAligner,
-    InputError,
+    InputSession,
     RobotModel,
     StabilityMonitor,
     StabilityMonitorError,
 )
-from ..core.criteria import Criteria, MeasuredBatch
+from ..core.criteria import Criteria
 from ..core.monitor import ERROR, OK, WARN, describe
 from ..core.params import NODE_NAME, Params, as_flat, description, params_from_flat, resolve_path
-from ..io.cdr import (
-    CdrError,
-    JointStateDecoder,
-    StampedEncoder,
-    decode_odometry,
-    decode_wrench_stamped,
-)
+from ..io.cdr import CdrError, StampedEncoder
+from ..io.decode import InputDecoder
 from ..outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
 from .qos import LATCHED_QOS, SENSOR_QOS, STREAM_QOS
 
@@ -96,14 +91,13 @@ class StabilityMonitorNode(Node):
             'markers_rate', 20.0, ParameterDescriptor(
                 description='rate of ~/markers [Hz] (0: off)', read_only=True)).value)
         self.markers_period_ns = round(1e9 / markers_rate) if markers_rate > 0 else 0
-        self.aligner = InputAligner(self.params)
         self.monitor: StabilityMonitor | None = None
-        self._decode_joints = JointStateDecoder()
+        self.session: InputSession | None = None
+        self._decoder = InputDecoder()
         self._encoder = StampedEncoder(self.params.world_frame)
         self._arrived = 0  # joint_states messages received
-        self._measured = 0  # of them, measured into a batch
+        self._rows = 0  # measured rows handed over by the session
         self._published = 0  # of those, published (publish_every)
-        self._batch: MeasuredBatch | None = None
         self.activity = False
         self._errors: dict[str, int] = {}
         self._status: tuple[int, str] = (WARN, 'waiting for the robot description')
@@ -155,7 +149,8 @@ class StabilityMonitorNode(Node):
             self.get_logger().info(
                 f'compiled the criteria kernel in {time.monotonic() - started:.1f} s (first '
                 'start after installing; numba caches it for the next starts)')
-        self._batch = self.monitor.new_batch(MAX_BATCH)
+        self.session = InputSession(self.monitor, self._on_rows, report=self._problem,
+                                    capacity=MAX_BATCH)
         if params.base.source == 'odometry':
             self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
                                      SENSOR_QOS, raw=True)
@@ -200,58 +195,72 @@ class StabilityMonitorNode(Node):
 
     def _on_odometry(self, raw: bytes) -> None:
         self.activity = True
+        if self.session is None:
+            return
         try:
-            self.aligner.add_odometry(decode_odometry(raw)[0])
+            odometry = self._decoder.odometry(raw)
         except CdrError as err:
             self._problem('odometry message dropped', err)
+            return
+        self.session.add_odometry(odometry, time.monotonic_ns())
 
     def _on_wrench(self, contact: str, raw: bytes) -> None:
         self.activity = True
+        if self.session is None:
+            return
         try:
-            wrench = decode_wrench_stamped(raw)
-            if self.monitor is not None:
-                self.monitor.check_wrench(contact, wrench)
-            self.aligner.add_wrench(contact, wrench)
+            wrench = self._decoder.wrench(raw)
         except CdrError as err:
             self._problem(f'{contact} wrench message dropped', err)
-        except InputError as err:
-            self._problem(f'{contact} wrench dropped', err)
+            return
+        self.session.add_wrench(contact, wrench, time.monotonic_ns())
 
     def _on_joints(self, raw: bytes) -> None:
-        monitor = self.monitor
         self.activity = True
-        if monitor is None or self._batch is None:
+        if self.session is None:
             return
         self._arrived += 1
         self._last_arrival = time.monotonic()
         try:
-            joints = self._decode_joints(raw)
+            joints = self._decoder.joints(raw)
         except CdrError as err:
             self._problem('joint_states message dropped', err)
             return
-        try:
-            monitor.measure(self.aligner.sample(joints), self._batch)
-        except InputError as err:
-            self._problem('sample skipped', err, ERROR)
-            return
-        self._measured += 1
-        if self._batch.size == self._batch.capacity:
-            self.flush()
+        self.session.add_joint_state(joints, time.monotonic_ns())
 
     @property
     def pending(self) -> int:
         """Samples measured but not yet published."""
-        return 0 if self._batch is None else self._batch.size
+        return 0 if self.session is None else self.session.rows
+
+    def wait_time(self) -> float:
+        """How long the executor may wait for input before :meth:`poll` is due [s]."""
+        session = self.session
+        if session is None:
+            return 0.2
+        if session.rows:
+            return 0.0
+        deadline = session.deadline_ns()
+        if deadline is None:
+            return 0.2
+        return max(0.0, (deadline - time.monotonic_ns()) * 1e-9)
+
+    def poll(self) -> None:
+        """Measure the joint states that have waited ``sync_timeout`` for their inputs."""
+        if self.session is not None and self.session.waiting:
+            self.session.poll(time.monotonic_ns())
 
     def flush(self) -> None:
-        """Compute the criteria of the pending samples together and publish them."""
-        monitor, batch = self.monitor, self._batch
-        if monitor is None or batch is None or batch.size == 0:
-            return
-        criteria = monitor.finish(batch)
-        first = self._measured - batch.size
-        keep = [i for i in range(batch.size) if (first + i) % self.params.publish_every == 0]
-        batch.clear()
+        """Compute the criteria of the measured samples together and publish them."""
+        if self.session is not None:
+            self.session.flush()
+
+    def _on_rows(self, criteria: Criteria, arrivals: list[int]) -> None:
+        monitor = self.monitor
+        assert monitor is not None
+        first = self._rows
+        self._rows += len(criteria)
+        keep = [i for i in range(len(criteria)) if (first + i) % self.params.publish_every == 0]
         if keep:
             self._publish(criteria, keep)
             self._published += len(keep)
@@ -344,7 +353,8 @@ class StabilityMonitorNode(Node):
             message=message[:500], hardware_id=self.get_name())
         status.values = [
             KeyValue(key='joint_states_received', value=str(self._arrived)),
-            KeyValue(key='samples_measured', value=str(self._measured)),
+            KeyValue(key='samples_measured',
+                     value=str(0 if self.session is None else self.session.measured)),
             KeyValue(key='samples_published', value=str(self._published)),
             *(KeyValue(key=f'problem: {k}', value=str(v))
               for k, v in sorted(self._errors.items(), key=lambda kv: -kv[1])[:10]),
@@ -372,7 +382,8 @@ def spin(node: StabilityMonitorNode) -> None:
         while node.context.ok():
             node.activity = False
             try:
-                executor.spin_once(timeout_sec=0.0 if node.pending else 0.2)
+                executor.spin_once(timeout_sec=node.wait_time())
+                node.poll()
                 if node.pending and not node.activity:
                     node.flush()
             except (KeyboardInterrupt, ExternalShutdownException):

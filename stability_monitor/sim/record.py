@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from ..core.params import Params
@@ -33,45 +34,81 @@ class Recording:
     truth: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def simulate(sim: HumanoidSim, scenario: Scenario, *, rate: float = 1000.0,
-             settle: float = 0.5, duration: float | None = None):
-    """Yield ``(stamp_ns, phase, frame)`` at ``rate`` while running the scenario.
+@dataclass(frozen=True)
+class Timing:
+    """How the simulated robot stack publishes one control cycle.
 
-    The robot is reset, left to settle for ``settle`` seconds (not yielded), then driven.
+    The default is the project's original stack: every input of a cycle stamped with the
+    joint-state stamp, wrenches and odometry logged before the joint state. Real stacks
+    differ; these vary what they vary.
+
+    Attributes:
+        joints_first: Log the joint state before the cycle's other inputs (as
+            ros2_control does with the joint_state_broadcaster listed first). The others
+            are then logged ``latency`` later.
+        odometry_rate: Odometry rate [Hz] (None: the joint rate), stamped when sampled.
+        wrench_rate: Wrench rate [Hz] (None: the joint rate).
+        wrench_offset: The F/T sensors sample this long after the joints [s] (a multiple
+            of the physics time step; the wrench is stamped then).
+        joint_groups: Split ``joint_states`` into one message per group, in this order;
+            a group is the joints whose names contain one of its substrings (the last
+            group takes the rest when it is empty).
+        latency: Log-time delay of messages published after another in a cycle [s].
+        twist_in_world: Publish the odometry twist in world axes (some bridges do),
+            instead of in ``child_frame_id`` axes.
     """
-    sim.reset()
-    steps_per_sample = max(1, round(1.0 / (rate * sim.mj.opt.timestep)))
-    for _ in range(round(settle / sim.mj.opt.timestep)):
-        sim.step()
-    start = sim.time
-    duration = scenario.duration if duration is None else duration
-    count = round(duration * rate)
-    for k in range(count):
-        t = sim.time - start
-        command = scenario(t)
-        sim.push_force = command.push
-        frame: SimFrame = sim.frame()
-        yield STAMP_OFFSET_NS + round(k * 1e9 / rate), command.phase, frame
-        for _ in range(steps_per_sample):
-            sim.step(command.targets)
+
+    joints_first: bool = False
+    odometry_rate: float | None = None
+    wrench_rate: float | None = None
+    wrench_offset: float = 0.0
+    joint_groups: tuple[tuple[str, ...], ...] = ()
+    latency: float = 50e-6
+    twist_in_world: bool = False
+
+
+def _groups(names: tuple[str, ...], groups: tuple[tuple[str, ...], ...]) -> list[list[int]]:
+    """Indices of ``names`` per group of :attr:`Timing.joint_groups`."""
+    if not groups:
+        return [list(range(len(names)))]
+    taken: set[int] = set()
+    out = []
+    for keys in groups:
+        members = [i for i, n in enumerate(names) if i not in taken
+                   and (any(k in n for k in keys) if keys else True)]
+        taken.update(members)
+        out.append(members)
+    return out
 
 
 def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
            rate: float = 1000.0, storage: str = 'mcap', duration: float | None = None,
-           with_velocities: bool = True, robot_description: str | None = None) -> Recording:
+           with_velocities: bool = True, robot_description: str | None = None,
+           timing: Timing | None = None) -> Recording:
     """Simulate ``scenario`` and write its inputs to a new bag at ``path``.
 
     Writes ``joint_states``, odometry of ``params.base.frame`` (the simulator's root link),
-    one WrenchStamped per contact and, if given, ``/robot_description``.
+    one WrenchStamped per contact and, if given, ``/robot_description``, published as
+    ``timing`` says. Every message is stamped with the simulated time it was sampled at.
 
     Returns:
-        The ground truth per sample.
+        The ground truth per joint-state sample.
     """
+    timing = timing or Timing()
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     writer = Writer(path, version=9, storage_plugin=plugin)
     stamps: list[int] = []
     phases: list[str] = []
     truth: dict[str, list[np.ndarray]] = {}
+    step_ns = round(sim.mj.opt.timestep * 1e9)
+    joint_ns = round(1e9 / rate)
+    odometry_ns = round(1e9 / (timing.odometry_rate or rate))
+    wrench_ns = round(1e9 / (timing.wrench_rate or rate))
+    offset_ns = round(timing.wrench_offset * 1e9)
+    for period in (joint_ns, odometry_ns, wrench_ns, offset_ns):
+        if period % step_ns:
+            raise ValueError(f'{period} ns is not a multiple of the physics step {step_ns} ns')
+    latency_ns = round(timing.latency * 1e9)
     with writer:
         joints = writer.add_connection(absolute(params.joint_states_topic), JOINT_STATE,
                                        typestore=TYPESTORE)
@@ -83,20 +120,49 @@ def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
             description = writer.add_connection('/robot_description', STRING,
                                                 typestore=TYPESTORE)
             writer.write(description, STAMP_OFFSET_NS, messages.string(robot_description))
-        for stamp, phase, frame in simulate(sim, scenario, rate=rate, duration=duration):
-            for name, (frame_id, force, torque) in frame.wrenches.items():
-                writer.write(wrench[name], stamp,
-                             messages.wrench_stamped(stamp, frame_id, force, torque))
-            writer.write(odom, stamp, messages.odometry(
-                stamp, params.world_frame, params.base.frame, frame.base_position,
-                frame.base_orientation_xyzw, frame.base_linear_velocity_in_base,
-                frame.base_angular_velocity_in_base))
-            writer.write(joints, stamp, messages.joint_state(
-                stamp, frame.joint_names, frame.joint_positions,
-                frame.joint_velocities if with_velocities else None))
-            stamps.append(stamp)
-            phases.append(phase)
-            for key, value in frame.truth.items():
-                truth.setdefault(key, []).append(value)
+        groups = _groups(sim.joint_names, timing.joint_groups)
+        sim.reset()
+        for _ in range(round(0.5 / sim.mj.opt.timestep)):
+            sim.step()
+        start = sim.time
+        total = round((scenario.duration if duration is None else duration) * 1e9)
+        command = scenario(0.0)
+        for elapsed in range(0, total, step_ns):
+            is_joint = elapsed % joint_ns == 0
+            if is_joint:
+                command = scenario(sim.time - start)
+                sim.push_force = command.push
+            stamp = STAMP_OFFSET_NS + elapsed
+            has_odometry = elapsed % odometry_ns == 0
+            has_wrench = elapsed >= offset_ns and (elapsed - offset_ns) % wrench_ns == 0
+            if is_joint or has_odometry or has_wrench:
+                frame: SimFrame = sim.frame(truth=is_joint)
+                others = stamp + (latency_ns if timing.joints_first and is_joint else 0)
+                if has_wrench:
+                    for name, (frame_id, force, torque) in frame.wrenches.items():
+                        writer.write(wrench[name], others,
+                                     messages.wrench_stamped(stamp, frame_id, force, torque))
+                if has_odometry:
+                    linear = frame.base_linear_velocity_in_base
+                    angular = frame.base_angular_velocity_in_base
+                    if timing.twist_in_world:
+                        x, y, z, w = frame.base_orientation_xyzw
+                        rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
+                        linear, angular = rotation @ linear, rotation @ angular
+                    writer.write(odom, others, messages.odometry(
+                        stamp, params.world_frame, params.base.frame, frame.base_position,
+                        frame.base_orientation_xyzw, linear, angular))
+                if is_joint:
+                    for k, members in enumerate(groups):
+                        names = tuple(frame.joint_names[i] for i in members)
+                        log = stamp if timing.joints_first else others
+                        writer.write(joints, log + k * latency_ns, messages.joint_state(
+                            stamp, names, frame.joint_positions[members],
+                            frame.joint_velocities[members] if with_velocities else None))
+                    stamps.append(stamp)
+                    phases.append(command.phase)
+                    for key, value in frame.truth.items():
+                        truth.setdefault(key, []).append(value)
+            sim.step(command.targets)
     return Recording(np.asarray(stamps, dtype=np.int64), phases,
                      {k: np.asarray(v) for k, v in truth.items()})

@@ -1,0 +1,351 @@
+"""One input session: messages in, in any order; measured rows out, paired by stamp.
+
+The live node and ``analyze`` are thin adapters over :class:`InputSession`: the node feeds
+each decoded message with its arrival time (monotonic clock), ``analyze`` with its log
+time, and both get the same rows, because what a joint state is paired with depends only
+on stamps and on which messages had come within ``sync_timeout`` of it, never on the
+order in which one control cycle's messages arrive.
+
+Pairing rules (SPEC "Timing"), for a joint state stamped ``t`` with ``tol`` half the
+joint-state period:
+
+* It waits until every input *expected in its cycle* has delivered: an input is expected
+  when its next message, predicted from its last stamp and its own period, is stamped at
+  most ``t + tol`` (so an input at the joint rate is always waited for, a 100 Hz odometry
+  only at the joint states of its own stamps, an input that has been silent for longer
+  than its timeout never), or when it has not been seen yet. It waits at most
+  ``sync_timeout`` after its own arrival. Joint states are released in arrival order.
+* Then each input contributes its message nearest to ``t`` among those stamped at most
+  ``t + tol`` (a message of a later cycle is never used, whether or not it has come yet)
+  and within the input's timeout. The odometry is then brought to ``t`` by the monitor
+  (:mod:`.monitor`: pose advanced with the twist, base acceleration differentiated on the
+  odometry's own stamps).
+* ``joint_states`` from several publishers: a message that carries the joints between
+  the root and the support contacts is a sample; a message with none of them (a hand
+  driver) only supplies its joints, which are paired like any other input (within
+  ``joint_state_timeout``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .criteria import Criteria
+from .errors import InputError
+from .monitor import ERROR, WARN, StabilityMonitor
+from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
+
+#: Messages kept per input for pairing (at 1 kHz, 64 ms).
+HISTORY = 64
+
+#: An input whose stamps go back by more than this restarts its history (a bag loop) [ns].
+MAX_REORDER_NS = 10_000_000
+
+#: Called as ``report(category, detail, level)`` for a dropped message or skipped sample.
+Reporter = Callable[[str, str, int], None]
+
+#: Called as ``sink(criteria, arrivals_ns)`` with the criteria of measured rows and the
+#: arrival (log) time of each row's joint state.
+Sink = Callable[[Criteria, list[int]], None]
+
+Message = JointStateSample | WrenchSample | OdometrySample
+
+
+class _Stream:
+    """Recent messages of one input, with its period estimated from the stamps.
+
+    Args:
+        timeout_ns: A message further than this from a joint state is not used for it,
+            and an input silent for longer is not waited for [ns].
+    """
+
+    __slots__ = ('_diffs', 'history', 'last', 'period', 'timeout')
+
+    def __init__(self, timeout_ns: int) -> None:
+        self.timeout = timeout_ns
+        self.history: deque[tuple[int, Message]] = deque(maxlen=HISTORY)
+        self._diffs: deque[int] = deque(maxlen=7)
+        self.last: int | None = None  # newest stamp
+        self.period: int | None = None  # median stamp difference [ns]
+
+    def clear(self) -> None:
+        self.history.clear()
+        self._diffs.clear()
+        self.last = None
+        self.period = None
+
+    def add(self, stamp: int, message: Message) -> None:
+        last = self.last
+        if last is not None:
+            if stamp < last - MAX_REORDER_NS:  # went back in time: start again
+                self.clear()
+            elif stamp > last:
+                self._diffs.append(stamp - last)
+                self.period = sorted(self._diffs)[len(self._diffs) // 2]
+        self.history.append((stamp, message))
+        if self.last is None or stamp > self.last:
+            self.last = stamp
+
+    def complete(self, t: int, tol: int) -> bool:
+        """Whether nothing more is expected from this input for a joint state at ``t``.
+
+        An input not seen yet (start, after a time jump) is waited for: its first message
+        may be on its way.
+        """
+        last = self.last
+        if last is None:
+            return False
+        if last >= t - tol or t - last > self.timeout:
+            return True
+        period = self.period
+        return period is not None and last + period > t + tol
+
+    def nearest(self, t: int, tol: int) -> Message | None:
+        """The message nearest to ``t`` stamped at most ``t + tol``, within the timeout."""
+        best: Message | None = None
+        best_gap = self.timeout + 1
+        newest = t + tol
+        oldest = t - self.timeout
+        for stamp, message in reversed(self.history):
+            if stamp > newest:
+                continue
+            if stamp < oldest:
+                break
+            gap = abs(t - stamp)
+            if gap < best_gap:
+                best, best_gap = message, gap
+        return best
+
+
+@dataclass
+class _Pending:
+    joints: JointStateSample | None  # None: an undecodable joint_states message
+    arrival: int
+    error: str = ''
+
+
+class InputSession:
+    """Pair the inputs by stamp and measure each joint-state sample into rows.
+
+    Args:
+        monitor: The computation.
+        sink: Receives the criteria of measured rows (see :data:`Sink`).
+        report: Receives dropped messages and skipped samples (see :data:`Reporter`).
+        capacity: Rows computed together at most (the results do not depend on it).
+        keep_failed_rows: Give a row (every field undefined) to a joint state that cannot
+            be used, as ``analyze`` does; the node only counts it.
+    """
+
+    def __init__(self, monitor: StabilityMonitor, sink: Sink, *,
+                 report: Reporter | None = None, capacity: int = 1,
+                 keep_failed_rows: bool = False) -> None:
+        self.monitor = monitor
+        params = monitor.params
+        self.params = params
+        self._sink = sink
+        self._report = report or (lambda category, detail, level: None)
+        self._keep_failed = keep_failed_rows
+        self.batch = monitor.new_batch(capacity)
+        self._arrivals: list[int] = []
+        self._sync_ns = round(params.sync_timeout * 1e9)
+        self._joint_timeout_ns = round(params.joint_state_timeout * 1e9)
+        self._wrenches = {c.name: _Stream(round(params.wrench_timeout * 1e9))
+                          for c in params.contacts}
+        self._odometry = _Stream(round(params.odometry_timeout * 1e9))
+        self._uses_odometry = params.base.source == 'odometry'
+        self._joints = _Stream(self._joint_timeout_ns)  # the samples' own stamps
+        self._groups: dict[tuple[str, ...], _Stream] = {}  # other joint_states publishers
+        self._model_joints = frozenset(monitor.robot.joint_names)
+        self._key_joints = monitor.key_joints
+        self._pending: deque[_Pending] = deque()
+        self.measured = 0  # samples measured into rows
+        self.skipped = 0  # samples that could not be used
+
+    # ------------------------------------------------------------------ inputs
+    def add_wrench(self, contact: str, wrench: WrenchSample, now_ns: int) -> None:
+        """A wrench of ``contact``; one in an empty or unknown frame is dropped (reported)."""
+        self.poll(now_ns)
+        try:
+            self.monitor.check_wrench(contact, wrench)
+        except InputError as err:
+            self._report(f'{contact} wrench dropped', str(err), WARN)
+            return
+        self._wrenches[contact].add(wrench.stamp_ns, wrench)
+        self._release(now_ns)
+
+    def add_odometry(self, odometry: OdometrySample, now_ns: int) -> None:
+        """An odometry message; one in other frames than the parameters' is dropped."""
+        self.poll(now_ns)
+        params = self.params
+        frame, child = odometry.frame_id, odometry.child_frame_id
+        if frame and frame != params.world_frame:
+            self._report('odometry dropped', f'odometry frame_id {frame!r} is not world_frame '
+                         f'{params.world_frame!r}', WARN)
+            return
+        if child and child != params.base.frame:
+            self._report('odometry dropped', f'odometry child_frame_id {child!r} is not '
+                         f'base.frame {params.base.frame!r}', WARN)
+            return
+        self._odometry.add(odometry.stamp_ns, odometry)
+        self._release(now_ns)
+
+    def add_joint_state(self, joints: JointStateSample, now_ns: int) -> None:
+        """A joint-state message: a sample, or joints of another publisher."""
+        self.poll(now_ns)
+        names = joints.names
+        if self._groups or not self._model_joints.issubset(names):
+            carried = self._key_joints.intersection(names)
+            # Another publisher's joints (a hand driver): kept for the samples.
+            if not carried and names and len(joints.position) == len(names):
+                group = self._groups.get(names)
+                if group is None:
+                    group = self._groups[names] = _Stream(self._joint_timeout_ns)
+                group.add(joints.stamp_ns, joints)
+                self._release(now_ns)
+                return
+        self._jumped(joints.stamp_ns)
+        self._joints.add(joints.stamp_ns, joints)
+        self._pending.append(_Pending(joints, now_ns))
+        self._release(now_ns)
+
+    def _jumped(self, stamp: int) -> None:
+        """After the joint states jump back in time (a bag loop, a clock reset), forget the
+        inputs still on the old time line (an input that has jumped already is kept)."""
+        last = self._joints.last
+        if last is None or stamp >= last - MAX_REORDER_NS:
+            return
+        for stream in (*self._wrenches.values(), self._odometry, *self._groups.values()):
+            if stream.last is not None and stream.last > stamp + MAX_REORDER_NS:
+                stream.clear()
+
+    def add_undecodable_joint_state(self, error: str, now_ns: int) -> None:
+        """A ``joint_states`` message that could not be decoded (a row if rows are kept)."""
+        self.poll(now_ns)
+        self._pending.append(_Pending(None, now_ns, error))
+        self._release(now_ns)
+
+    # ------------------------------------------------------------------ release
+    @property
+    def waiting(self) -> int:
+        """Joint states received but not yet measured."""
+        return len(self._pending)
+
+    @property
+    def rows(self) -> int:
+        """Rows measured but not yet handed to the sink."""
+        return self.batch.size
+
+    def deadline_ns(self) -> int | None:
+        """When the oldest waiting joint state stops waiting (None: none waits)."""
+        return self._pending[0].arrival + self._sync_ns if self._pending else None
+
+    def poll(self, now_ns: int) -> None:
+        """Release the joint states that have waited ``sync_timeout`` by ``now_ns``."""
+        pending = self._pending
+        while pending and now_ns - pending[0].arrival >= self._sync_ns:
+            self._measure(pending.popleft())
+        self._release(now_ns)
+
+    def finish(self) -> None:
+        """Release every waiting joint state and hand all rows to the sink (end of input)."""
+        while self._pending:
+            self._measure(self._pending.popleft())
+        self.flush()
+
+    def flush(self) -> None:
+        """Compute the criteria of the measured rows and hand them to the sink."""
+        batch = self.batch
+        if batch.size:
+            criteria = self.monitor.finish(batch)
+            arrivals = self._arrivals
+            self._arrivals = []
+            batch.clear()
+            self._sink(criteria, arrivals)
+
+    def _tolerance(self) -> int:
+        period = self._joints.period
+        return 0 if period is None else period // 2
+
+    def _release(self, now_ns: int) -> None:
+        pending = self._pending
+        while pending:
+            head = pending[0]
+            if head.joints is not None and not self._complete(head.joints.stamp_ns):
+                return
+            self._measure(pending.popleft())
+
+    def _complete(self, t: int) -> bool:
+        tol = self._tolerance()
+        if self._uses_odometry and not self._odometry.complete(t, tol):
+            return False
+        for stream in self._wrenches.values():
+            if not stream.complete(t, tol):
+                return False
+        return all(group.complete(t, tol) for group in self._groups.values())
+
+    def _assemble(self, joints: JointStateSample, tol: int) -> JointStateSample:
+        """``joints`` with the other publishers' joints of its instant added."""
+        t = joints.stamp_ns
+        names = list(joints.names)
+        positions = [joints.position]
+        velocities = [joints.velocity]
+        have = set(names)
+        for group_names, group in self._groups.items():
+            other = group.nearest(t, tol)
+            if not isinstance(other, JointStateSample):
+                continue
+            take = [i for i, n in enumerate(group_names) if n not in have]
+            if not take:
+                continue
+            names += [group_names[i] for i in take]
+            have.update(names[-len(take):])
+            positions.append(np.asarray(other.position, dtype=float)[take])
+            velocities.append(None if other.velocity is None or
+                              len(other.velocity) != len(group_names)
+                              else np.asarray(other.velocity, dtype=float)[take])
+        if len(positions) == 1:
+            return joints
+        velocity = (None if any(v is None or (len(v) == 0 and len(p) > 0)
+                                for v, p in zip(velocities, positions, strict=True))
+                    else np.concatenate([np.asarray(v, dtype=float) for v in velocities
+                                         if v is not None]))
+        return JointStateSample(t, tuple(names), np.concatenate(
+            [np.asarray(p, dtype=float) for p in positions]), velocity)
+
+    def _measure(self, pending: _Pending) -> None:
+        batch = self.batch
+        joints = pending.joints
+        try:
+            if joints is None:
+                raise InputError(pending.error)
+            tol = self._tolerance()
+            t = joints.stamp_ns
+            if self._groups:
+                joints = self._assemble(joints, tol)
+            odometry = self._odometry.nearest(t, tol) if self._uses_odometry else None
+            wrenches = {name: stream.nearest(t, tol)
+                        for name, stream in self._wrenches.items()}
+            self.monitor.measure(Sample(joints, odometry, wrenches),  # type: ignore[arg-type]
+                                 batch)
+        except InputError as err:
+            self.skipped += 1
+            self._report('sample skipped', str(err), ERROR)
+            if not self._keep_failed:
+                return
+            batch.failed(joints.stamp_ns if joints is not None else pending.arrival)
+        else:
+            self.measured += 1
+        self._arrivals.append(pending.arrival)
+        if batch.size == batch.capacity:
+            self.flush()
+
+    def reset(self) -> None:
+        """Forget the monitor's filters and contact states and every input's history."""
+        self.monitor.reset()
+        for stream in (*self._wrenches.values(), self._odometry, self._joints,
+                       *self._groups.values()):
+            stream.clear()
