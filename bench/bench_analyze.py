@@ -29,7 +29,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from stability_monitor.analyze import analyze, write_outputs
-from stability_monitor.core import InputAligner, RobotModel, StabilityMonitor, load_params
+from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
 from stability_monitor.io import messages
 from stability_monitor.io.bag import (
     JOINT_STATE,
@@ -129,23 +129,24 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     out['read + fast decode'] = time.perf_counter() - start
     robot = RobotModel(urdf or Path(params.robot_description_file))
     monitor = StabilityMonitor(robot, params)
-    aligner = InputAligner(params)
     n = sum(e.kind == 'joints' for e in events)
-    batch = monitor.new_batch(n)
-    log_times = []
+    kept: list[tuple[object, list[int]]] = []
+    session = InputSession(monitor, lambda c, a: kept.append((c, a)), capacity=n)
     start = time.perf_counter()
     for event in events:
         if event.kind == 'wrench':
-            aligner.add_wrench(event.contact, event.sample)
+            session.add_wrench(event.contact, event.sample, event.log_time_ns)
         elif event.kind == 'odometry':
-            aligner.add_odometry(event.sample)
+            session.add_odometry(event.sample, event.log_time_ns)
         else:
-            monitor.measure(aligner.sample(event.sample), batch)
-            log_times.append(event.log_time_ns)
-    out['measure (per sample: mapping, base, filters, Pinocchio, FRI)'] = \
+            session.add_joint_state(event.sample, event.log_time_ns)
+    while session.waiting:  # the last joint states, without computing the criteria
+        session.poll(session.deadline_ns())
+    out['pairing + measure (per sample: mapping, base, filters, Pinocchio, FRI)'] = \
         time.perf_counter() - start
     start = time.perf_counter()
-    criteria = monitor.finish(batch)
+    session.flush()
+    criteria, log_times = kept[0]
     out['criteria (compiled kernel)'] = time.perf_counter() - start
     folder = Path(tempfile.mkdtemp())
     start = time.perf_counter()

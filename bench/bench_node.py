@@ -9,6 +9,12 @@ output (``~/support_polygon`` for the monitor, ``~/point`` for the relay) and re
 * end-to-end latency p50 / p99: input publish -> that tick's last output received;
 * node CPU (user + system time of the node process over the window, in cores).
 
+The monitor runs twice per rate: with each tick's joint state published last (after the
+wrenches and odometry) and first (before them, as ros2_control does with the
+joint_state_broadcaster listed first). Latency is timed from the joint state's publish:
+with the joint state first it includes the node waiting for the tick's other inputs,
+which the stamp pairing adds (at most ``sync_timeout``).
+
 All DDS traffic stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
 Run: ``python bench/bench_node.py [--seconds 30] [--rates 500 1000 2000]``.
 """
@@ -107,7 +113,7 @@ class Driver:
             time.sleep(0.05)
         time.sleep(1.0)
 
-    def run(self, rate: float, seconds: float) -> int:
+    def run(self, rate: float, seconds: float, *, joints_first: bool = False) -> int:
         names = self.robot.joint_names
         n = len(names)
         rng = np.random.default_rng(1)
@@ -126,16 +132,20 @@ class Driver:
             t = k * period
             stamp = 1_700_000_000_000_000_000 + round(t * 1e9)
             w = 2 * np.pi * frequency
+            raw = messages.joint_state(stamp, names, amplitude * np.sin(w * t),
+                                       amplitude * w * np.cos(w * t))
+            if joints_first:
+                self.sent[stamp] = time.perf_counter()
+                self.joints.publish(raw)
             for publisher, frame in zip(self.wrenches, self.frames, strict=True):
                 publisher.publish(messages.wrench_stamped(
                     stamp, frame, np.array([0.0, 0.0, weight]), np.zeros(3)))
             self.odom.publish(messages.odometry(
                 stamp, 'world', 'base_link', np.array([0.0, 0.0, self.lift]),
                 np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
-            raw = messages.joint_state(stamp, names, amplitude * np.sin(w * t),
-                                       amplitude * w * np.cos(w * t))
-            self.sent[stamp] = time.perf_counter()
-            self.joints.publish(raw)
+            if not joints_first:
+                self.sent[stamp] = time.perf_counter()
+                self.joints.publish(raw)
         time.sleep(1.0)
         return count
 
@@ -145,7 +155,7 @@ class Driver:
 
 
 def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
-            frames: tuple[str, str]) -> dict[str, float]:
+            frames: tuple[str, str], *, joints_first: bool = False) -> dict[str, float]:
     env = dict(os.environ)
     if kind == 'monitor':
         args = [sys.executable, '-m', 'stability_monitor.ros.node', '--ros-args',
@@ -160,7 +170,7 @@ def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
     try:
         driver.wait_for(output)
         cpu_before, wall_before = _cpu_seconds(process.pid), time.perf_counter()
-        sent = driver.run(rate, seconds)
+        sent = driver.run(rate, seconds, joints_first=joints_first)
         cpu = (_cpu_seconds(process.pid) - cpu_before) / (time.perf_counter() - wall_before)
     finally:
         process.send_signal(2)
@@ -188,9 +198,12 @@ def main() -> None:
         print('| node | rate [Hz] | processed [Hz] | drops | latency p50 [ms] | '
               'p99 [ms] | node CPU [cores] |\n|---|---|---|---|---|---|---|')
         for rate in args.rates:
-            for kind in ('relay', 'monitor'):
-                r = measure(kind, rate, args.seconds, urdf, params, frames)
-                print(f'| {kind} | {rate:.0f} | {r["rate"]:.0f} | {r["drops"]} '
+            for kind, first in (('relay', False), ('monitor', False), ('monitor', True)):
+                r = measure(kind, rate, args.seconds, urdf, params, frames,
+                            joints_first=first)
+                label = kind if kind == 'relay' else \
+                    f'{kind}, joint state {"first" if first else "last"}'
+                print(f'| {label} | {rate:.0f} | {r["rate"]:.0f} | {r["drops"]} '
                       f'({r["drops"] / r["sent"] * 100:.1f} %) | {r["p50"]:.2f} | '
                       f'{r["p99"]:.2f} | {r["cpu"]:.2f} |', flush=True)
     finally:

@@ -4,6 +4,7 @@ non-finite output, and correct results again once good data comes back."""
 from __future__ import annotations
 
 import itertools
+import time
 
 import numpy as np
 import pytest
@@ -73,6 +74,9 @@ def _good(node, k: int) -> list[tuple[str, bytes]]:
 def _feed(node, kind: str, raw: bytes) -> None:
     if kind == 'joints':
         node._on_joints(raw)
+        if node.session.waiting:  # lacking joints, it waits for another publisher
+            time.sleep(node.params.sync_timeout)
+            node.poll()
     elif kind == 'odom':
         node._on_odometry(raw)
     else:

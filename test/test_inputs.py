@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -51,7 +53,7 @@ class Stream:
                                 np.zeros(len(names)))
 
     def odometry(self, stamp: int, shift: float = 0.0) -> OdometrySample:
-        return OdometrySample(stamp, self.q[:3] + [shift, 0.0, 0.0], self.q[3:7].copy(),
+        return OdometrySample(stamp, self.q[:3] + np.array([shift, 0.0, 0.0]), self.q[3:7].copy(),
                               np.zeros(3), np.zeros(3))
 
     @staticmethod
@@ -133,7 +135,7 @@ def test_inputs_are_used_within_their_timeout_and_never_from_a_later_cycle(
                     else stream.odometry(t + offset_us * 1000, shift=0.01))
             on_time = [(name, m) for name, m in _tick(stream, t, joints_first=True)
                        if name != kind]
-            for name, message in on_time + [(kind, late)]:  # all within the cycle
+            for name, message in [*on_time, (kind, late)]:  # all within the cycle
                 _feed(session, name, message, t)
             session.finish()
             result = results[-1]
@@ -254,3 +256,36 @@ def test_a_foot_in_the_air_has_no_cop(stream: Stream, monitor: StabilityMonitor,
     assert np.allclose(result.cop, stream.cop['right'], atol=1e-9)
     for name, value in result.margins.items():
         assert not np.isinf(value), name
+
+
+@pytest.mark.parametrize('field', ['frame_id', 'child_frame_id'])
+def test_odometry_in_other_frames_is_refused_naming_both(
+        field: str, stream: Stream, monitor: StabilityMonitor) -> None:
+    """Odometry of another frame (``odom`` instead of the world, or of the IMU link
+    instead of ``base.frame``) is never used silently: it is dropped with one diagnostic
+    naming both frames; the last good odometry serves for its timeout (50 ms), then the
+    samples are skipped for lack of odometry. Empty frame names are accepted."""
+    reports: list[tuple[str, str, int]] = []
+    results: list[StabilityResult] = []
+    session = InputSession(monitor, lambda c, a: results.extend(
+        monitor.result(c, i) for i in range(len(a))), report=lambda *r: reports.append(r),
+        keep_failed_rows=True)
+    wrong = {'frame_id': 'odom', 'child_frame_id': 'imu_link'}[field]
+    for k in range(60):
+        for kind, message in _tick(stream, k * MS):
+            fed = message
+            if kind == 'odometry' and k:  # moved 1 cm: it would show if it were used
+                fed = dataclasses.replace(stream.odometry(k * MS, shift=0.01),
+                                          **{field: wrong})
+            elif kind == 'odometry':
+                fed = dataclasses.replace(message, **{field: ''})
+            _feed(session, kind, fed, k * MS)
+    session.finish()
+    assert [r.level < 2 for r in results] == [k <= 50 for k in range(60)]
+    assert all(np.isclose(r.com[0], stream.com[0]) for r in results[:51])
+    expected = {'frame_id': "odometry frame_id 'odom' is not world_frame 'world'",
+                'child_frame_id': "odometry child_frame_id 'imu_link' is not base.frame "
+                                  "'base_link'"}[field]
+    dropped = [r for r in reports if r[0] == 'odometry dropped']
+    assert [r[1] for r in dropped] == [expected] * 59
+    assert all(r[0] != 'odometry dropped' or r[2] == 1 for r in reports)

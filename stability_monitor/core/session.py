@@ -53,6 +53,7 @@ Reporter = Callable[[str, str, int], None]
 Sink = Callable[[Criteria, list[int]], None]
 
 Message = JointStateSample | WrenchSample | OdometrySample
+_NONE: frozenset[str] = frozenset()
 
 
 class _Stream:
@@ -126,6 +127,7 @@ class _Pending:
     joints: JointStateSample | None  # None: an undecodable joint_states message
     arrival: int
     error: str = ''
+    missing: frozenset[str] = _NONE  # model joints it lacks
 
 
 class InputSession:
@@ -197,24 +199,27 @@ class InputSession:
         """A joint-state message: a sample, or joints of another publisher."""
         self.poll(now_ns)
         names = joints.names
-        if self._groups or not self._model_joints.issubset(names):
-            carried = self._key_joints.intersection(names)
+        missing = _NONE if self._model_joints.issubset(names) else \
+            self._model_joints.difference(names)
+        if (missing and names and len(joints.position) == len(names)
+                and self._key_joints.isdisjoint(names)):
             # Another publisher's joints (a hand driver): kept for the samples.
-            if not carried and names and len(joints.position) == len(names):
-                group = self._groups.get(names)
-                if group is None:
-                    group = self._groups[names] = _Stream(self._joint_timeout_ns)
-                group.add(joints.stamp_ns, joints)
-                self._release(now_ns)
-                return
+            group = self._groups.get(names)
+            if group is None:
+                group = self._groups[names] = _Stream(self._joint_timeout_ns)
+            group.add(joints.stamp_ns, joints)
+            self._release(now_ns)
+            return
         self._jumped(joints.stamp_ns)
         self._joints.add(joints.stamp_ns, joints)
-        self._pending.append(_Pending(joints, now_ns))
+        self._pending.append(_Pending(joints, now_ns, missing=missing))
         self._release(now_ns)
 
     def _jumped(self, stamp: int) -> None:
-        """After the joint states jump back in time (a bag loop, a clock reset), forget the
-        inputs still on the old time line (an input that has jumped already is kept)."""
+        """Forget the inputs still on the old time line after the joints jumped back.
+
+        A bag loop or a clock reset: an input that has jumped already is kept.
+        """
         last = self._joints.last
         if last is None or stamp >= last - MAX_REORDER_NS:
             return
@@ -274,11 +279,16 @@ class InputSession:
         pending = self._pending
         while pending:
             head = pending[0]
-            if head.joints is not None and not self._complete(head.joints.stamp_ns):
+            if head.joints is not None and not self._complete(head):
                 return
             self._measure(pending.popleft())
 
-    def _complete(self, t: int) -> bool:
+    def _complete(self, head: _Pending) -> bool:
+        assert head.joints is not None
+        if head.missing and not head.missing.issubset(
+                name for names in self._groups for name in names):
+            return False  # the rest may come from another publisher not seen yet
+        t = head.joints.stamp_ns
         tol = self._tolerance()
         if self._uses_odometry and not self._odometry.complete(t, tol):
             return False

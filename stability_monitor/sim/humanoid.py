@@ -143,7 +143,7 @@ class HumanoidSim:
             self._sensor[contact.name] = (frame, self.mj.body(body).id,
                                           model.frames[fid].placement.copy())
         self._pin_data = model.createData()
-        self.push_force = np.zeros(3)
+        self._push = np.zeros(3)
 
     def _body_of_joint(self, joint: int) -> str:
         for frame in self.robot.model.frames:
@@ -151,6 +151,19 @@ class HumanoidSim:
                     and frame.placement.isIdentity()):
                 return str(frame.name)
         raise ModelError(f'no link carries joint {self.robot.model.names[joint]}')
+
+    @property
+    def push_force(self) -> np.ndarray:
+        """Force on the torso [N], world axes."""
+        return self._push
+
+    @push_force.setter
+    def push_force(self, force: np.ndarray) -> None:
+        # Applied at once, so that what frame() reports now (accelerations, contact
+        # forces) already includes it, as the next step will.
+        self._push = np.asarray(force, dtype=float).copy()
+        self.data.xfrc_applied[:] = 0.0
+        self.data.xfrc_applied[self._torso_body, :3] = self._push
 
     # ------------------------------------------------------------------ set-up
     def reset(self, posture: Mapping[str, float] | None = None, *,
@@ -173,6 +186,7 @@ class HumanoidSim:
         root = pin.SE3(np.eye(3), np.zeros(3)) * sole_in_root.inverse()
         root.translation[2] += 0.0005  # released a hair above the floor
         mujoco.mj_resetData(self.mj, self.data)
+        self.push_force = np.zeros(3)
         self.data.qpos[:3] = root.translation
         quat = pin.Quaternion(root.rotation)
         self.data.qpos[3:7] = [quat.w, quat.x, quat.y, quat.z]
@@ -192,8 +206,6 @@ class HumanoidSim:
         error = self.targets - data.qpos[self._qadr]
         data.qfrc_applied[:] = 0.0
         data.qfrc_applied[self._dadr] = self._kp * error
-        data.xfrc_applied[:] = 0.0
-        data.xfrc_applied[self._torso_body, :3] = self.push_force
         mujoco.mj_step(self.mj, data)
 
     @property

@@ -27,11 +27,15 @@ class Recording:
         stamps_ns: Header stamps of the joint states [ns].
         phases: Scenario phase of each sample.
         truth: Per truth key of :meth:`HumanoidSim.frame`, the stacked values.
+        wrench_stamps_ns: Stamps of the wrench messages [ns].
+        wrench_cop: MuJoCo's CoP at each wrench message's instant [m], (n, 2).
     """
 
     stamps_ns: np.ndarray
     phases: list[str]
     truth: dict[str, np.ndarray] = field(default_factory=dict)
+    wrench_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    wrench_cop: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 @dataclass(frozen=True)
@@ -100,6 +104,8 @@ def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
     stamps: list[int] = []
     phases: list[str] = []
     truth: dict[str, list[np.ndarray]] = {}
+    wrench_stamps: list[int] = []
+    wrench_cop: list[np.ndarray] = []
     step_ns = round(sim.mj.opt.timestep * 1e9)
     joint_ns = round(1e9 / rate)
     odometry_ns = round(1e9 / (timing.odometry_rate or rate))
@@ -136,9 +142,11 @@ def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
             has_odometry = elapsed % odometry_ns == 0
             has_wrench = elapsed >= offset_ns and (elapsed - offset_ns) % wrench_ns == 0
             if is_joint or has_odometry or has_wrench:
-                frame: SimFrame = sim.frame(truth=is_joint)
+                frame: SimFrame = sim.frame(truth=is_joint or has_wrench)
                 others = stamp + (latency_ns if timing.joints_first and is_joint else 0)
                 if has_wrench:
+                    wrench_stamps.append(stamp)
+                    wrench_cop.append(frame.truth['cop'])
                     for name, (frame_id, force, torque) in frame.wrenches.items():
                         writer.write(wrench[name], others,
                                      messages.wrench_stamped(stamp, frame_id, force, torque))
@@ -165,4 +173,5 @@ def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
                         truth.setdefault(key, []).append(value)
             sim.step(command.targets)
     return Recording(np.asarray(stamps, dtype=np.int64), phases,
-                     {k: np.asarray(v) for k, v in truth.items()})
+                     {k: np.asarray(v) for k, v in truth.items()},
+                     np.asarray(wrench_stamps, dtype=np.int64), np.asarray(wrench_cop))
