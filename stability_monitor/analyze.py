@@ -26,8 +26,8 @@ from .core import (
     WrenchSample,
 )
 from .core.criteria import Criteria
+from .core.diagnostics import summarize
 from .core.errors import ConfigError
-from .core.monitor import summarize
 from .io.bag import InputBag, McapWriter
 from .io.cdr import StampedEncoder
 from .io.table import ResultTable
@@ -92,7 +92,7 @@ def write_outputs(writer: McapWriter, criteria: Criteria, log_times: list[int],
         values = every[:, k]
         defined = np.isfinite(values).all(axis=1)
         data = encoder.triples(criteria.stamp_ns[defined], values[defined])
-        writer.write_many(f'{NODE_NAMESPACE}/{topic.name}', topic.msgtype,
+        writer.write_many(f'{NODE_NAMESPACE}/{topic.topic}', topic.msgtype,
                           times[defined].tolist(), data)
     name = f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'
     for i, (stamp, log_time) in enumerate(zip(stamps, log_times, strict=True)):

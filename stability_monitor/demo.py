@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import time
@@ -26,19 +25,21 @@ import numpy as np
 from .analyze import NODE_NAMESPACE, analyze
 from .core.params import load_params
 from .io import messages
-from .io.bag import JOINT_STATE, ODOMETRY, STRING, TYPESTORE, WRENCH_STAMPED, absolute
+from .io.bag import STRING, TYPESTORE
+from .io.cdr import decode_triple
+from .quantities import POINTS, by_name
 from .resources import share_path
 from .sim.humanoid import HumanoidSim
-from .sim.record import STAMP_OFFSET_NS
+from .sim.record import STAMP_OFFSET_NS, Sent, connections, run
 from .sim.scenario import Scenario
 
 SENSORS = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'}
-VIEW_POINTS = (('cop', 'CoP'), ('zmp', 'ZMP (model)'), ('fri', 'FRI point'),
-               ('zram', 'ZRAM / CMP'), ('capture_point', 'capture point'), ('gcom', 'GCoM'))
-RECOVERY = (('recovery/step', 'step (edge shift)', 1000.0, 'mm'),
-            ('recovery/com_shift', 'CoM shift', 1000.0, 'mm'),
-            ('recovery/com_acceleration', 'CoM accel. change', 1.0, 'm/s²'))
-_TRIPLE = struct.Struct('<3d')
+#: The view's margins: every ground point's (topic, label).
+VIEW_POINTS = tuple((p.topic, p.label) for p in POINTS)
+#: The view's recovery suggestions: (topic, label, scale, unit shown).
+RECOVERY = tuple((q.topic, q.label, 1000.0 if q.unit == 'm' else 1.0,
+                  'mm' if q.unit == 'm' else q.unit.replace('^2', '²'))
+                 for q in (by_name(n) for n in ('step', 'com_shift', 'com_acceleration')))
 
 
 @dataclass
@@ -53,11 +54,6 @@ class LiveState:
     sim_time: float = 0.0
     factor: float = 0.0
     worst: dict[str, float] = field(default_factory=dict)
-
-
-def _triple(raw: bytes) -> np.ndarray:
-    """x, y, z of a PointStamped/Vector3Stamped in CDR (the last 24 bytes)."""
-    return np.array(_TRIPLE.unpack_from(raw, len(raw) - 24))
 
 
 def _view(state: LiveState, scenario: str) -> Any:
@@ -143,13 +139,13 @@ class _Monitoring:
         for key, *_ in RECOVERY:
             self.node.create_subscription(
                 Vector3Stamped, f'{NODE_NAMESPACE}/{key}',
-                lambda raw, k=key: self.state.recovery.__setitem__(k, _triple(raw)),
+                lambda raw, k=key: self.state.recovery.__setitem__(k, decode_triple(raw)),
                 STREAM_QOS, raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 10)
         self.spinner = BackgroundSpinner(self.node)
 
     def _margin(self, key: str, raw: bytes) -> None:
-        value = float(_triple(raw)[2])
+        value = float(decode_triple(raw)[2])
         self.state.margins[key] = value
         self.state.worst[key] = min(self.state.worst.get(key, np.inf), value)
         self.state.received += 1
@@ -243,14 +239,7 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
         writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
         writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)  # on close
         with writer:
-            conns = {
-                'joints': writer.add_connection(absolute(params.joint_states_topic),
-                                                JOINT_STATE, typestore=TYPESTORE),
-                'odom': writer.add_connection(absolute(params.base.odometry_topic), ODOMETRY,
-                                              typestore=TYPESTORE),
-                **{c.name: writer.add_connection(absolute(c.wrench_topic), WRENCH_STAMPED,
-                                                 typestore=TYPESTORE)
-                   for c in params.contacts}}
+            conns = connections(writer, params)
             description = writer.add_connection('/robot_description', STRING,
                                                 typestore=TYPESTORE)
             writer.write(description, STAMP_OFFSET_NS, messages.string(
@@ -293,12 +282,7 @@ def _simulate(sim: HumanoidSim, scenario: Scenario, duration: float, factor: flo
     """The paced simulation loop; returns True when interrupted with Ctrl-C."""
     from rich.live import Live
 
-    sim.reset()
-    steps = max(1, round(1e-3 / sim.mj.opt.timestep))
-    for _ in range(round(0.5 / sim.mj.opt.timestep)):
-        sim.step()
-    start_time = sim.time
-    count = round(duration * 1000)
+    publishers = {'joints': ros.joints, 'odometry': ros.odom, **ros.wrenches}
     wall = time.perf_counter()
     last_phase = ''
     display = Live(_view(state, name), console=console, refresh_per_second=8,
@@ -306,35 +290,21 @@ def _simulate(sim: HumanoidSim, scenario: Scenario, duration: float, factor: flo
     try:
         if display is not None:
             display.start()
-        for k in range(count):
-            t = sim.time - start_time
-            command = scenario(t)
-            sim.push_force = command.push
-            frame = sim.frame(truth=False)
-            stamp = STAMP_OFFSET_NS + k * 1_000_000
-            for contact, (frame_id, force, torque) in frame.wrenches.items():
-                raw = messages.wrench_stamped(stamp, frame_id, force, torque)
-                ros.wrenches[contact].publish(raw)
-                writer.write(conns[contact], stamp, raw)
-            raw = messages.odometry(stamp, params.world_frame, params.base.frame,
-                                    frame.base_position, frame.base_orientation_xyzw,
-                                    frame.base_linear_velocity_in_base,
-                                    frame.base_angular_velocity_in_base)
-            ros.odom.publish(raw)
-            writer.write(conns['odom'], stamp, raw)
-            raw = messages.joint_state(stamp, frame.joint_names, frame.joint_positions,
-                                       frame.joint_velocities)
-            ros.joints.publish(raw)
-            writer.write(conns['joints'], stamp, raw)
-            for _ in range(steps):
-                sim.step(command.targets)
-            state.phase, state.sim_time = command.phase, t
+        k = 0
+        for item in run(sim, scenario, params, duration=duration, truth=False):
+            if isinstance(item, Sent):
+                key = item.contact or item.kind
+                publishers[key].publish(item.data)
+                writer.write(conns[key], item.log_time_ns, item.data)
+                continue
+            t = item.time
+            state.phase, state.sim_time = item.phase, t
             elapsed = time.perf_counter() - wall
             state.factor = (t + 1e-3) / elapsed if elapsed > 0 else 0.0
-            if command.phase != last_phase:
-                last_phase = command.phase
+            if item.phase != last_phase:
+                last_phase = item.phase
                 if display is None:
-                    console.print(f'  t = {t:5.2f} s  phase: {command.phase}')
+                    console.print(f'  t = {t:5.2f} s  phase: {item.phase}')
             if display is not None and k % 100 == 0:
                 display.update(_view(state, name))
             if viewer_handle is not None and k % 16 == 0:
@@ -343,6 +313,7 @@ def _simulate(sim: HumanoidSim, scenario: Scenario, duration: float, factor: flo
             remaining = target - time.perf_counter()
             if remaining > 0:
                 time.sleep(remaining)
+            k += 1
     except KeyboardInterrupt:
         console.print('interrupted: writing what was recorded')
         return True

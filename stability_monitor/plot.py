@@ -12,16 +12,10 @@ import numpy as np
 from matplotlib.patches import Polygon
 
 from .io.table import ResultTable
+from .quantities import POINTS
 
-#: Point -> (CSV prefix, label, colour).
-POINTS = {
-    'cop': ('cop', 'CoP (measured)', '#1f77b4'),
-    'zmp': ('zmp', 'ZMP (model)', '#ff7f0e'),
-    'fri': ('fri', 'FRI point', '#d62728'),
-    'zram': ('zram', 'ZRAM / CMP', '#2ca02c'),
-    'cp': ('cp', 'capture point', '#9467bd'),
-    'gcom': ('gcom', 'GCoM', '#7f7f7f'),
-}
+#: Points whose leaving the polygon shades the margins plot (the robot tips).
+UNSTABLE_WHEN_OUTSIDE = ('zram', 'fri')
 
 
 #: Trajectory samples further outside the polygon than this [m] are left out of the top view.
@@ -57,7 +51,8 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
     for _, polygon in table.polygons:
         top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',
                               edgecolor='#9a9a9a', linewidth=0.6, alpha=0.35))
-    for prefix, label, colour in POINTS.values():
+    for point in POINTS:
+        prefix, label, colour = point.csv, point.label, point.colour
         x, y = table.column(f'{prefix}_x').copy(), table.column(f'{prefix}_y').copy()
         # Break the line where the point is far outside (a fall): no jumps across the view.
         far = ~(table.column(f'{prefix}_margin') >= -FAR_OUTSIDE_M)  # NaN: no polygon
@@ -87,12 +82,12 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
 
     unstable = np.zeros(len(t), dtype=bool)
     floor = -MARGIN_FLOOR_MM
-    for prefix, label, colour in POINTS.values():
-        margin = table.column(f'{prefix}_margin')
+    for point in POINTS:
+        margin = table.column(f'{point.csv}_margin')
         if np.isfinite(margin).any():
-            margins.plot(t, np.maximum(margin * 1000.0, floor), color=colour, linewidth=1.0,
-                         label=label)
-        if prefix in ('zram', 'fri'):
+            margins.plot(t, np.maximum(margin * 1000.0, floor), color=point.colour,
+                         linewidth=1.0, label=point.label)
+        if point.name in UNSTABLE_WHEN_OUTSIDE:
             unstable |= np.nan_to_num(margin, nan=1.0) < 0.0
     for start, stop in _unstable_spans(t, unstable):
         margins.axvspan(start, stop, color='#d62728', alpha=0.12, linewidth=0)

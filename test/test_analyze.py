@@ -107,7 +107,7 @@ def test_analyze_writes_csv_bag_and_plot(standing_bag: Path, tmp_path: Path) -> 
             decoded = TYPESTORE.deserialize_cdr(message.data, schema.name)
             assert decoded.header.frame_id == 'world'
             break
-    expected = {f'/stability_monitor/{t.name}' for t in TRIPLE_TOPICS} - {
+    expected = {f'/stability_monitor/{t.topic}' for t in TRIPLE_TOPICS} - {
         '/stability_monitor/fri', '/stability_monitor/fri/margin'}
     assert expected | {'/stability_monitor/support_polygon'} <= topics
     assert counts['/stability_monitor/cop'] == SAMPLES

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from results import update
 from stability_monitor.core import (
     JointStateSample,
     OdometrySample,
@@ -74,7 +75,7 @@ def _run(phi0: float, rate0: float, accel: float, steps: int = 5):
         rate = rate0 + accel * t
         stamp = 1_000_000 * k
         wrench = WrenchSample(stamp, 'sole', np.array([0.0, 0.0, MASS * G]), np.zeros(3))
-        result = monitor.update(Sample(
+        result = update(monitor, Sample(
             JointStateSample(stamp, ('ankle',), np.array([phi]), np.array([rate])),
             OdometrySample(stamp, odometry.position_in_world, odometry.orientation_in_world,
                            odometry.linear_velocity_in_base, odometry.angular_velocity_in_base),

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial import ConvexHull
 
-from stability_monitor.core.geometry import convex_hull, most_violated_edge, signed_margins
+from kernel_calls import convex_hull, most_violated_edge, signed_margins
 
 coords = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False, width=64)
 point_sets = arrays(np.float64, st.tuples(st.integers(3, 12), st.just(2)), elements=coords)

@@ -10,13 +10,14 @@ import pinocchio as pin
 import pytest
 
 from helpers import configuration, place_frame, standing_joints, wrench_in_frame
+from results import StabilityResult
+from results import result as result_of
 from stability_monitor.core import (
     InputSession,
     JointStateSample,
     OdometrySample,
     RobotModel,
     StabilityMonitor,
-    StabilityResult,
     WrenchSample,
 )
 from stability_monitor.core.params import Params
@@ -78,7 +79,7 @@ def _session(monitor: StabilityMonitor) -> tuple[InputSession, list[StabilityRes
     results: list[StabilityResult] = []
 
     def sink(criteria: object, arrivals: list[int]) -> None:
-        results.extend(monitor.result(criteria, i)  # type: ignore[arg-type]
+        results.extend(result_of(monitor, criteria, i)  # type: ignore[arg-type]
                        for i in range(len(arrivals)))
     return InputSession(monitor, sink, keep_failed_rows=True), results
 
@@ -268,7 +269,7 @@ def test_odometry_in_other_frames_is_refused_naming_both(
     reports: list[tuple[str, str, int]] = []
     results: list[StabilityResult] = []
     session = InputSession(monitor, lambda c, a: results.extend(
-        monitor.result(c, i) for i in range(len(a))), report=lambda *r: reports.append(r),
+        result_of(monitor, c, i) for i in range(len(a))), report=lambda *r: reports.append(r),
         keep_failed_rows=True)
     wrong = {'frame_id': 'odom', 'child_frame_id': 'imu_link'}[field]
     for k in range(60):

@@ -30,7 +30,7 @@ from stability_monitor.sim.scenario import Scenario
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 SECONDS = 10.0
 SHORT_SECONDS = 4.0
-OUTPUTS = {f'{NODE_NAMESPACE}/{t.name}': PointStamped if t.msgtype == POINT else Vector3Stamped
+OUTPUTS = {f'{NODE_NAMESPACE}/{t.topic}': PointStamped if t.msgtype == POINT else Vector3Stamped
            for t in TRIPLE_TOPICS}
 OUTPUTS[f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'] = PolygonStamped
 
@@ -112,8 +112,12 @@ def live_run(recorded_short):
     """Every output topic, at quarter speed: a Python collector of 20 topics at 1 kHz does
     not fit beside the node on two cores."""
     folder, recording, summary = recorded_short
+    # sync_timeout 50 ms: on this shared 2-core machine the player's messages of one cycle
+    # at times reach the node more than the default 2 ms apart; the node then (rightly)
+    # stops waiting and its numbers differ from analyze's, which saw them 0.2 ms apart.
     messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray}, 0.25,
-                             SHORT_SECONDS, '-p', 'use_sim_time:=true')
+                             SHORT_SECONDS, '-p', 'use_sim_time:=true',
+                             '-p', 'sync_timeout:=0.05')
     return recording, summary, messages, node
 
 

@@ -109,3 +109,27 @@ def test_flatten_and_wildcard_section() -> None:
     merged = ros_parameters({'/**': {'ros__parameters': {'gravity': 9.0}},
                              'stability_monitor': {'ros__parameters': {'gravity': 9.5}}})
     assert merged == {'gravity': 9.5}
+
+
+def test_readme_parameter_table_is_the_table() -> None:
+    """The README's parameter table is generated from the one table of parameters."""
+    from helpers import ROOT
+    from stability_monitor.core.params import markdown_table
+
+    readme = (ROOT / 'README.md').read_text()
+    assert markdown_table() in readme, 'regenerate it: python -c "from stability_monitor.' \
+        'core.params import markdown_table; print(markdown_table())"'
+
+
+def test_every_parameter_round_trips_through_its_flat_form() -> None:
+    """as_flat(params) is a valid parameter set giving the same parameters, and it names
+    every key of the table (the node declares exactly these)."""
+    from stability_monitor.core.params import CONTACT_PARAMETERS, PARAMETERS, as_flat
+
+    params = load_params(PARAMS)
+    flat = as_flat(params)
+    assert params_from_flat(flat) == params
+    names = [c.name for c in params.contacts]
+    assert set(flat) == {p.key for p in PARAMETERS} | {
+        f'{n}.{p.key}' for n in names for p in CONTACT_PARAMETERS}
+    assert params_from_flat({**_flat(), 'markers_rate': 5.0}).markers_rate == 5.0

@@ -17,6 +17,7 @@ from helpers import (
     standing_joints,
     wrench_in_frame,
 )
+from results import evaluate, update
 from stability_monitor.core import (
     InputError,
     JointStateSample,
@@ -78,7 +79,7 @@ def test_standing_still_all_points_coincide(robot: RobotModel, monitor: Stabilit
         stamp = 1_000_000_000 + k * 1_000_000
         wrenches = {f'{s}_foot': _wrench(robot, q, s, share[s] * weight, np.zeros(3),
                                          points[s], stamp) for s in FEET}
-        result = monitor.update(Sample(_joint_sample(robot, q, v, stamp),
+        result = update(monitor, Sample(_joint_sample(robot, q, v, stamp),
                                        _odometry(q, v, stamp), wrenches))
     assert result is not None
     assert result.contacts == ('left_foot', 'right_foot')
@@ -111,7 +112,7 @@ def test_standing_single_support_fri_equals_cop(robot: RobotModel,
                                          stamp + k),
                     'right_foot': _wrench(robot, q, 'right', np.zeros(3), np.zeros(3),
                                           ground_point, stamp + k)}
-        result = monitor.update(Sample(_joint_sample(robot, q, v, stamp + k),
+        result = update(monitor, Sample(_joint_sample(robot, q, v, stamp + k),
                                        _odometry(q, v, stamp + k), wrenches))
     assert result is not None
     assert result.contacts == ('left_foot',)
@@ -133,7 +134,7 @@ def test_inverse_dynamics_single_support(robot: RobotModel, monitor: StabilityMo
     force, moment, point = external_wrench_from_rnea(robot, q, v, a)
     wrenches = [_wrench(robot, q, 'left', force, moment, point, 0),
                 WrenchSample(0, 'right_ft_sensor_link', np.zeros(3), np.zeros(3))]
-    result = monitor.evaluate(0, q, v, a, wrenches, [True, False])
+    result = evaluate(monitor, 0, q, v, a, wrenches, [True, False])
     expected_cop = ground_cop(force, moment, point)
     assert np.allclose(result.cop, expected_cop, atol=1e-9)
     assert np.allclose(result.zmp, expected_cop, atol=1e-9)
@@ -158,7 +159,7 @@ def test_inverse_dynamics_double_support(robot: RobotModel, monitor: StabilityMo
     wrenches = [_wrench(robot, q, 'left', share * force + extra, share * moment, point, 0),
                 _wrench(robot, q, 'right', (1 - share) * force - extra, (1 - share) * moment,
                         point, 0)]
-    result = monitor.evaluate(0, q, v, a, wrenches, [True, True])
+    result = evaluate(monitor, 0, q, v, a, wrenches, [True, True])
     expected_cop = ground_cop(force, moment, point)
     assert np.allclose(result.cop, expected_cop, atol=1e-9)
     assert np.allclose(result.zmp, expected_cop, atol=1e-9)
@@ -178,7 +179,7 @@ def test_fri_satisfies_eq6_with_rnea_ankle_wrench(robot: RobotModel,
     nj = robot.nv - 6
     v = rng.normal(scale=0.5, size=robot.nv)
     a = rng.normal(scale=3.0, size=robot.nv)
-    fri = monitor.evaluate(0, q, v, a, [None, None], [True, False]).fri
+    fri = evaluate(monitor, 0, q, v, a, [None, None], [True, False]).fri
     assert np.isfinite(fri).all()
 
     # Independent: the foot-fixed motion, the ground wrench it needs, the ankle wrench.
@@ -254,7 +255,7 @@ def test_zram_relation_ap_cross_r(robot: RobotModel, monitor: StabilityMonitor,
     force, moment, point = external_wrench_from_rnea(robot, q, v, a)
     wrenches = [_wrench(robot, q, 'left', 0.5 * force, 0.5 * moment, point, 0),
                 _wrench(robot, q, 'right', 0.5 * force, 0.5 * moment, point, 0)]
-    result = monitor.evaluate(0, q, v, a, wrenches, [True, True])
+    result = evaluate(monitor, 0, q, v, a, wrenches, [True, True])
     ap = np.array([*(result.cop - result.zram), 0.0])
     lhs = np.cross(ap, result.ground_reaction_measured)
     assert np.allclose(lhs[:2], result.hgdot_measured[:2], atol=1e-8)
@@ -288,7 +289,7 @@ def test_odometry_of_a_frame_other_than_the_root(robot: RobotModel, params) -> N
             sample = Sample(_joint_sample(robot, q, v, k), OdometrySample(
                 k, odometry.position_in_world, odometry.orientation_in_world,
                 odometry.linear_velocity_in_base, odometry.angular_velocity_in_base), {})
-            results.append(monitor.update(sample))
+            results.append(update(monitor, sample))
     base, imu_based = results[1], results[3]
     assert np.allclose(base.com, imu_based.com, atol=1e-12)
     assert np.allclose(base.com_velocity, imu_based.com_velocity, atol=1e-12)
@@ -303,7 +304,7 @@ def test_time_jump_backwards_resets_the_filters(robot: RobotModel,
     q = _standing(robot)
     v = np.zeros(robot.nv)
     stamps = [5_000_000, 6_000_000, 7_000_000, 1_000_000 - 10**9, 2_000_000 - 10**9]
-    results = [monitor.update(Sample(_joint_sample(robot, q, v, s), _odometry(q, v, s), {}))
+    results = [update(monitor, Sample(_joint_sample(robot, q, v, s), _odometry(q, v, s), {}))
                for s in stamps]
     assert np.isnan(results[0].zmp).all()
     assert np.isfinite(results[2].zmp).all()
@@ -331,12 +332,12 @@ def test_a_late_message_is_skipped(robot: RobotModel, monitor: StabilityMonitor)
 
     stamps = [k * 1_000_000 for k in range(1, 8)]
     reference = StabilityMonitor(robot, monitor.params)
-    expected = [reference.update(sample(s)) for s in stamps]
-    results = [monitor.update(sample(s)) for s in stamps[:4]]
+    expected = [update(reference, sample(s)) for s in stamps]
+    results = [update(monitor, sample(s)) for s in stamps[:4]]
     with pytest.raises(InputError, match=r'stamped 1\.5 ms before the previous one: out '
                                          r'of order, skipped'):
-        monitor.update(sample(stamps[3] - 1_500_000))
-    results += [monitor.update(sample(s)) for s in stamps[4:]]
+        update(monitor, sample(stamps[3] - 1_500_000))
+    results += [update(monitor, sample(s)) for s in stamps[4:]]
     for got, want in zip(results, expected, strict=True):
         assert np.array_equal(got.hgdot, want.hgdot, equal_nan=True)
         assert np.array_equal(got.zmp, want.zmp, equal_nan=True)
@@ -358,7 +359,7 @@ def test_duplicate_and_irregular_stamps(robot: RobotModel, monitor: StabilityMon
         q = pin.integrate(robot.model, q0, 0.5 * accel * t * t)
         v = accel * t
         v[:6] = 0.0
-        results.append(monitor.update(Sample(_joint_sample(robot, q, v, int(stamp)),
+        results.append(update(monitor, Sample(_joint_sample(robot, q, v, int(stamp)),
                                              _odometry(q, v, int(stamp)), {})))
     assert all(np.isfinite(r.zmp).all() for r in results[1:])
     assert not any('time jumped' in m for r in results for _, m in r.diagnostics)
@@ -369,5 +370,5 @@ def test_duplicate_and_irregular_stamps(robot: RobotModel, monitor: StabilityMon
     q = pin.integrate(robot.model, q0, 0.5 * accel * t * t)
     v = accel * t
     v[:6] = 0.0
-    exact = monitor.evaluate(int(stamps[-1]), q, v, accel, [None, None], [True, True])
+    exact = evaluate(monitor, int(stamps[-1]), q, v, accel, [None, None], [True, True])
     assert np.allclose(last.hgdot, exact.hgdot, rtol=1e-6, atol=1e-6)

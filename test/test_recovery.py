@@ -7,8 +7,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from stability_monitor.core import physics
-from stability_monitor.core.geometry import convex_hull, most_violated_edge, signed_margins
+import kernel_calls as physics
+from kernel_calls import convex_hull, most_violated_edge, signed_margins
 
 vec = arrays(np.float64, (3,), elements=st.floats(-50.0, 50.0, width=64))
 

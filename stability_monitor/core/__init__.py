@@ -1,5 +1,6 @@
 """The ROS-free core: numpy and Pinocchio only (no rclpy, no message packages, no rosbags)."""
 
+from .criteria import GROUND_POINTS
 from .errors import (
     ConfigError,
     InputError,
@@ -8,13 +9,13 @@ from .errors import (
     StabilityMonitorError,
 )
 from .model import RobotModel
-from .monitor import MARGIN_POINTS, StabilityMonitor, StabilityResult
+from .monitor import StabilityMonitor
 from .params import ContactParams, Params, load_params, params_from_flat
 from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
 from .session import InputSession
 
 __all__ = [
-    'MARGIN_POINTS',
+    'GROUND_POINTS',
     'ConfigError',
     'ContactParams',
     'InputError',
@@ -28,7 +29,6 @@ __all__ = [
     'Sample',
     'StabilityMonitor',
     'StabilityMonitorError',
-    'StabilityResult',
     'WrenchSample',
     'load_params',
     'params_from_flat',

@@ -1,16 +1,19 @@
-"""The floating base from odometry, brought to each joint-state stamp.
+"""The floating base, from odometry (:class:`OdometryBase`) or the stance foot.
 
 State estimators publish odometry at their own rate (100-500 Hz is common) and stamps,
 not the joint encoders'. Differentiating a held twist at the joint rate puts a ripple at
 the odometry rate on every acceleration (a 0.2 m ripple on the model ZMP for 100 Hz
-odometry under 1 m/s^2). So the base acceleration is differentiated on the odometry's own
-stamps, and the pose and twist are advanced from the odometry stamp ``s`` to the joint
-stamp ``t`` with it (``dt = t - s``, either sign):
+odometry under 1 m/s^2). So the base acceleration ``a`` is differentiated on the
+odometry's own stamps (the joints' filter), its change between the last two messages
+gives a jerk ``j``, and the base is advanced from the odometry stamp ``s`` to the joint
+stamp ``t`` (``dt = t - s``, either sign):
 
-* twist: ``v(t) = v(s) + a dt`` (Pinocchio's free-flyer acceleration is the derivative of
-  the body twist in body axes, so this is its first-order extrapolation);
-* pose: ``oMr(t) = oMr(s) · exp6((v(s) + a dt / 2) dt)``, the motion under the mean twist
-  of the interval (second order in ``dt``; for a held twist, exact).
+* acceleration: ``a(t) = a + j dt`` (the estimate's staircase would step at the odometry
+  rate; this also takes back most of its lag);
+* twist: ``v(t) = v(s) + a dt + j dt^2 / 2`` (Pinocchio's free-flyer acceleration is the
+  derivative of the body twist in body axes, so this is its Taylor expansion);
+* pose: ``oMr(t) = oMr(s) · exp6(v_mean dt)`` with the mean twist of the interval
+  ``v_mean = v(s) + a dt / 2 + j dt^2 / 6``.
 
 Until the acceleration is known (first odometry message, after a gap longer than
 ``odometry_timeout``, after a time jump) the twist is held and the acceleration is
@@ -30,6 +33,8 @@ from .samples import OdometrySample
 
 #: Odometry beyond this is rejected as implausible [m] and [m/s, rad/s].
 MAX_BASE_SPEED = 1e3
+
+_LOCAL = pin.ReferenceFrame.LOCAL
 
 
 def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
@@ -144,3 +149,111 @@ class OdometryBase:
             acceleration = acceleration + dt * jerk
         moved = pin.XYZQUATToSE3(pose) * pin.exp6(pin.Motion(mean * dt))
         return pin.SE3ToXYZQUAT(moved), now, acceleration
+
+
+def fixed_frame_motion(model: pin.Model, data: pin.Data, q: np.ndarray,
+                       joint_velocity: np.ndarray, joint_acceleration: np.ndarray,
+                       frame_id: int) -> tuple[np.ndarray, np.ndarray]:
+    """Base twist and acceleration that keep ``frame_id`` at rest, given the joint motion.
+
+    With the frame's twist ``nu_f = Ad(fMb) v_b + nu_j`` (``nu_j``: its twist from the
+    joint rates alone, base at rest) and spatial acceleration
+    ``alpha_f = Ad(fMb) a_b + alpha_0`` (``alpha_0``: with ``a_b = 0``), setting both to
+    zero gives ``v_b = -bMf · nu_j`` and ``a_b = -bMf · alpha_0`` (Pinocchio's base
+    ``v``, ``a`` are the body twist and its derivative in the base frame).
+
+    Returns:
+        ``(v, a)``, full Pinocchio velocity and acceleration vectors.
+    """
+    v = np.zeros(model.nv)
+    v[6:] = joint_velocity
+    a = np.zeros(model.nv)
+    a[6:] = joint_acceleration
+    pin.forwardKinematics(model, data, q, v)
+    frame_in_base = data.oMi[1].actInv(pin.updateFramePlacement(model, data, frame_id))
+    nu_j = pin.getFrameVelocity(model, data, frame_id, _LOCAL)
+    v[:6] = -frame_in_base.act(nu_j).vector
+    pin.forwardKinematics(model, data, q, v, a)
+    alpha_0 = pin.getFrameAcceleration(model, data, frame_id, _LOCAL)
+    a[:6] = -frame_in_base.act(alpha_0).vector
+    return v, a
+
+
+class StanceFootBase:
+    """The base from the stance foot, assumed flat and fixed on the ground (no odometry).
+
+    The first stance sole is placed at the world origin, yaw zero. When the stance
+    contact changes, the new stance sole is anchored where the kinematics put it,
+    levelled onto the ground plane (roll, pitch zeroed; yaw kept).
+
+    Args:
+        model: The Pinocchio model.
+        data: Scratch data for the kinematics (overwritten).
+        sole_frames: Per contact, its sole frame id.
+        support: Per contact, whether it can be a stance foot.
+        ground_height: Height of the ground plane [m].
+    """
+
+    def __init__(self, model: pin.Model, data: pin.Data, sole_frames: list[int],
+                 support: list[bool], ground_height: float) -> None:
+        self.model = model
+        self.data = data
+        self.sole_frames = sole_frames
+        self.support = support
+        self.ground_height = ground_height
+        #: ``(contact index, oMsole)`` of the current anchor, or None.
+        self.anchor: tuple[int, pin.SE3] | None = None
+
+    def reset(self) -> None:
+        """Forget the anchor (time jump)."""
+        self.anchor = None
+
+    def stance_index(self, active: list[bool], normal_force: list[float]) -> int | None:
+        """The stance contact: the active support contact with the largest normal force."""
+        best, best_force = None, -np.inf
+        for i, supports in enumerate(self.support):
+            if active[i] and supports and normal_force[i] > best_force:
+                best, best_force = i, normal_force[i]
+        return best
+
+    def place(self, q: np.ndarray, v: np.ndarray, active: list[bool],
+              normal_force: list[float]) -> np.ndarray:
+        """Set the base pose in ``q`` and return ``v`` with the stance sole at rest."""
+        stance = self.stance_index(active, normal_force)
+        if stance is None:
+            stance = 0 if self.anchor is None else self.anchor[0]
+        fid = self.sole_frames[stance]
+        if self.anchor is None or self.anchor[0] != stance:
+            if self.anchor is None:
+                placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, self.ground_height]))
+            else:
+                # Where the previous anchor puts the new stance sole now.
+                self._place_base(q, *self.anchor)
+                pin.forwardKinematics(self.model, self.data, q)
+                current = pin.updateFramePlacement(self.model, self.data, fid)
+                yaw = float(np.arctan2(current.rotation[1, 0], current.rotation[0, 0]))
+                placement = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, yaw),
+                                    np.array([current.translation[0], current.translation[1],
+                                              self.ground_height]))
+            self.anchor = (stance, placement)
+        self._place_base(q, *self.anchor)
+        v_fixed, _ = fixed_frame_motion(self.model, self.data, q, v[6:],
+                                        np.zeros(len(v) - 6), fid)
+        return v_fixed
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, active: list[bool],
+                     normal_force: list[float]) -> np.ndarray:
+        """``a`` with the base acceleration that keeps the stance sole at rest."""
+        stance = self.stance_index(active, normal_force)
+        if stance is None:
+            return a
+        return fixed_frame_motion(self.model, self.data, q, v[6:], a[6:],
+                                  self.sole_frames[stance])[1]
+
+    def _place_base(self, q: np.ndarray, stance: int, world_to_sole: pin.SE3) -> None:
+        """Set ``q[0:7]`` so that the sole of ``stance`` sits at ``world_to_sole``."""
+        fid = self.sole_frames[stance]
+        q[:7] = pin.SE3ToXYZQUAT(pin.SE3.Identity())
+        pin.forwardKinematics(self.model, self.data, q)
+        sole_in_root = pin.updateFramePlacement(self.model, self.data, fid)
+        q[:7] = pin.SE3ToXYZQUAT(world_to_sole * sole_in_root.inverse())

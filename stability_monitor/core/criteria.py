@@ -6,8 +6,8 @@
 SPEC.md. The live node runs batches of one sample, ``analyze`` batches of thousands: the
 same compiled row kernel (:mod:`.kernels`), so both give the same numbers.
 
-Formulas and their derivations are in :mod:`.physics` (whose functions call the same
-kernels); the tests check them against independent computations.
+The formulas, with their derivations, are the kernels' (:mod:`.kernels`); the tests check
+them against independent computations.
 """
 
 from __future__ import annotations
@@ -17,24 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .kernels import (
-    ACCELERATION_UNKNOWN,
-    CONTACT_UNKNOWN,
-    FAILED,
-    MARGIN_POINTS,
-    MIN_NORMAL_FORCE,
-    NO_SUPPORT,
-    OUTSIDE,
-    TIME_JUMP,
-)
+from .flags import FAILED, WRENCH_MISSING
+from .kernels import CAPTURE_POINT, COP, FRI, GCOM, GROUND_POINTS, ZMP, ZRAM
 
-__all__ = ['ACCELERATION_UNKNOWN', 'CONTACT_UNKNOWN', 'FAILED', 'MARGIN_POINTS',
-           'MIN_NORMAL_FORCE', 'NO_SUPPORT', 'OUTSIDE', 'TIME_JUMP', 'WRENCH_INVALID',
-           'WRENCH_MISSING', 'WRENCH_OK', 'Criteria', 'MeasuredBatch', 'compute_criteria',
-           'warm_up']
-
-#: Per-contact wrench states (:attr:`MeasuredBatch.wrench_state`).
-WRENCH_OK, WRENCH_MISSING, WRENCH_INVALID = 0, 1, 2
+__all__ = ['GROUND_POINTS', 'Criteria', 'MeasuredBatch', 'compute_criteria', 'warm_up']
 
 
 class MeasuredBatch:
@@ -113,8 +99,8 @@ class Criteria:
     ground_reaction_measured: np.ndarray
     polygon: np.ndarray
     polygon_count: np.ndarray
-    margins: np.ndarray  # (n, 6), MARGIN_POINTS order
-    margin_vectors: np.ndarray  # (n, 6, 2)
+    margins: np.ndarray  # (n, P), GROUND_POINTS order
+    margin_vectors: np.ndarray  # (n, P, 2)
     step: np.ndarray
     com_shift: np.ndarray
     com_shift_residual: np.ndarray
@@ -123,6 +109,13 @@ class Criteria:
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
+
+    @property
+    def level(self) -> np.ndarray:
+        """Diagnostic level per row: 2 (ERROR) failed, 1 (WARN) anything flagged, else 0."""
+        flags = self.flags
+        warned = ((flags & ~FAILED) != 0) | (self.wrench_state != 0).any(axis=1)
+        return np.where((flags & FAILED) != 0, 2, np.where(warned, 1, 0))
 
 
 def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
@@ -147,13 +140,13 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
     n = batch.size
     c = batch.force.shape[1]
     flags = np.empty(n, dtype=np.int64)
-    points = np.empty((n, len(MARGIN_POINTS), 2))
+    points = np.empty((n, len(GROUND_POINTS), 2))
     zram_model = np.empty((n, 2))
     cop_per_contact = np.empty((n, c, 2))
     polygon = np.empty((n, batch.sole_xy.shape[1] + 1, 2))
     counts = np.empty(n, dtype=np.int64)
-    margins = np.empty((n, len(MARGIN_POINTS)))
-    vectors = np.empty((n, len(MARGIN_POINTS), 2))
+    margins = np.empty((n, len(GROUND_POINTS)))
+    vectors = np.empty((n, len(GROUND_POINTS), 2))
     hgdot_measured = np.empty((n, 3))
     reaction = np.empty((n, 3))
     step = np.empty((n, 3))
@@ -172,10 +165,11 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
     return Criteria(
         stamp_ns=batch.stamp_ns[:n].copy(), flags=flags, active=batch.active[:n].copy(),
         wrench_state=batch.wrench_state[:n].copy(), com=com,
-        com_velocity=batch.com_velocity[:n].copy(), gcom=points[:, 4],
-        cop=points[:, 0], cop_per_contact=cop_per_contact, zmp=points[:, 1],
-        fri=points[:, 2], zram=points[:, 3], zram_model=zram_model,
-        capture_point=points[:, 5], hg=batch.hg[:n].copy(), hgdot=batch.dhg[:n, 3:].copy(),
+        com_velocity=batch.com_velocity[:n].copy(), gcom=points[:, GCOM],
+        cop=points[:, COP], cop_per_contact=cop_per_contact, zmp=points[:, ZMP],
+        fri=points[:, FRI], zram=points[:, ZRAM], zram_model=zram_model,
+        capture_point=points[:, CAPTURE_POINT], hg=batch.hg[:n].copy(),
+        hgdot=batch.dhg[:n, 3:].copy(),
         hgdot_measured=hgdot_measured, ground_reaction_measured=reaction,
         polygon=polygon[:, :widest + 1], polygon_count=counts, margins=margins,
         margin_vectors=vectors, step=step, com_shift=shift,

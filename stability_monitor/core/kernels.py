@@ -1,13 +1,19 @@
 """Compiled row kernels: every criterion of one measured instant, looped over a batch.
 
-The formulas are derived in :mod:`.physics` and :mod:`.geometry` (whose public functions
-call these kernels, so the tests of those exercise this code). Compiled with numba: one
-sample costs a few microseconds instead of the fixed overhead of a few hundred small
-numpy calls, so the live node (batches of one) and ``analyze`` (batches of thousands) run
-the same code at the speed each needs. Compilations are cached on disk.
+The formulas, each with its derivation in its docstring, grouped by concept: ground points
+(CoP, ZMP, ZRAM, FRI), the support polygon (hull, signed margins), the recovery
+strategies, and :func:`criteria_rows`, which composes them for a batch. The tests check
+each against an independent computation (``test/kernel_calls.py`` calls them on plain
+arrays). Compiled with numba: one sample costs a few microseconds instead of the fixed
+overhead of a few hundred small numpy calls, so the live node (batches of one) and
+``analyze`` (batches of thousands) run the same code at the speed each needs.
+Compilations are cached on disk; numba checks only the caching function's own file, so
+the kernels stay in this one module (a change anywhere in it recompiles them all).
 
-Conventions: world frame, z up, ground plane ``z = h``; polygons are counter-clockwise,
-stored closed and padded (``count`` vertices, then the first vertex repeated).
+Conventions: world frame, z up, gravity ``(0, 0, -g)``, ground plane ``z = h``. A wrench
+is a force ``f`` [N] and a moment ``tau`` [N m] about a stated point; ``G`` is the CoM.
+Polygons are counter-clockwise, stored closed and padded (``count`` vertices, then the
+first vertex repeated).
 """
 
 from __future__ import annotations
@@ -17,22 +23,22 @@ import math
 import numpy as np
 from numba import njit
 
+from .flags import (
+    CONTACT_UNKNOWN,
+    CP_OUTSIDE,
+    FRI_OUTSIDE,
+    NO_SUPPORT,
+    ZMP_OUTSIDE,
+    ZRAM_OUTSIDE,
+)
+
 #: Below this normal force [N] a ground point is undefined.
 MIN_NORMAL_FORCE = 1e-6
 
-#: Points whose margin is computed, in output order (CSV ``<name>_margin``).
-MARGIN_POINTS = ('cop', 'zmp', 'fri', 'zram', 'gcom', 'cp')
-
-#: Diagnostic flags (bits of the ``flags`` arrays).
-TIME_JUMP = 1
-ACCELERATION_UNKNOWN = 2
-NO_SUPPORT = 4
-FAILED = 8
-ZRAM_OUTSIDE, FRI_OUTSIDE, ZMP_OUTSIDE, CP_OUTSIDE = 16, 32, 64, 128
-OUTSIDE = {'zram': ZRAM_OUTSIDE, 'fri': FRI_OUTSIDE, 'zmp': ZMP_OUTSIDE, 'cp': CP_OUTSIDE}
-#: A support contact's state is unknown (its wrench is missing, stale or invalid): the
-#: support polygon, every margin and the FRI are undefined.
-CONTACT_UNKNOWN = 256
+#: The ground points, in the kernels' order (``points[:, k]``, ``margins[:, k]``); each has
+#: a signed margin. Their names, topics and CSV columns: :mod:`stability_monitor.quantities`.
+GROUND_POINTS = ('cop', 'zmp', 'fri', 'zram', 'gcom', 'capture_point')
+COP, ZMP, FRI, ZRAM, GCOM, CAPTURE_POINT = range(len(GROUND_POINTS))
 
 _NAN = math.nan
 
@@ -43,13 +49,31 @@ def _finite(x: float) -> float:
     return x if math.isfinite(x) else _NAN
 
 
+# ----------------------------------------------------------------------- ground points
 @njit(cache=True)
 def ground_point(fx: float, fy: float, fz: float, mx: float, my: float, cx: float,
                  cy: float, cz: float, h: float) -> tuple[float, float]:
-    """Ground point of the wrench (force f, moment m about the point c).
+    """Ground point of the wrench (force f, moment m about the point c); NaN for f_z ~ 0.
 
-    ``p_x = c_x + (dz f_x - m_y) / f_z``, ``p_y = c_y + (dz f_y + m_x) / f_z``,
-    ``dz = h - c_z`` (derivation: :mod:`.physics`); NaN for ``|f_z|`` too small.
+    *Derivation.* A wrench ``(f, m_c)`` about ``c`` is the force ``f`` acting at a ground
+    point ``p`` (``p_z = h``) plus a moment normal to the ground iff the tangential part of
+    ``m_c - (p - c) x f`` vanishes. The x and y rows of
+    ``(p - c) x f = (dy f_z - dz f_y, dz f_x - dx f_z, .)``, ``d = p - c``, ``dz = h - c_z``,
+    give ``p_x = c_x + (dz f_x - m_y) / f_z`` and ``p_y = c_y + (dz f_y + m_x) / f_z``.
+
+    The points are this of different wrenches:
+
+    * *CoP*: the measured support reaction, its moment about ``G`` (moments of the contact
+      wrenches, ZRAM paper Eq. 5), ``c = G``; one contact's CoP: its own wrench.
+    * *Model ZMP*: Newton-Euler of the whole robot, ``R = m (a - g_vec)`` with moment
+      ``Hdot_G`` about ``G``:
+      ``ZMP_x = G_x - (G_z - h) a_x / (a_z + g) - Hdot_y / (m (a_z + g))``,
+      ``ZMP_y = G_y - (G_z - h) a_y / (a_z + g) + Hdot_x / (m (a_z + g))``.
+    * *ZRAM point* (= CMP): the line through ``G`` along ``R`` meets the ground at
+      ``A = G - ((G_z - h) / R_z) R``: the wrench ``(R, 0)`` about ``G``.
+    * *FRI point*: the model ZMP of the motion reconstructed with the stance foot at rest
+      (:func:`.base_state.fixed_frame_motion`; FRI paper Eq. 6-10, whose x/y labels as
+      transcribed are swapped: this form is derived, not copied).
     """
     if not abs(fz) > MIN_NORMAL_FORCE:
         return _NAN, _NAN
@@ -58,6 +82,7 @@ def ground_point(fx: float, fy: float, fz: float, mx: float, my: float, cx: floa
     return (_finite(cx + (dz * fx - my) * inverse), _finite(cy + (dz * fy + mx) * inverse))
 
 
+# ----------------------------------------------------------------------- support polygon
 @njit(cache=True)
 def convex_hull_into(points: np.ndarray, count: int, out: np.ndarray) -> int:
     """Convex hull of ``points[:count]`` (Andrew's monotone chain) into ``out``.
@@ -112,8 +137,10 @@ def signed_margin(px: float, py: float, polygon: np.ndarray, count: int
                   ) -> tuple[float, float, float]:
     """Signed distance of a point to a convex polygon, and the vector to its boundary.
 
-    Positive inside, negative outside; with fewer than 3 vertices every point is outside;
-    NaN for a NaN point or an empty polygon.
+    The nearest point of each edge is the projection clamped to the edge; the smallest of
+    those distances is the distance to the boundary, positive when the point is on the
+    inner (left) side of every counter-clockwise edge, negative outside. With fewer than 3
+    vertices every point is outside; NaN for a NaN point or an empty polygon.
 
     Returns:
         ``(margin, to_boundary_x, to_boundary_y)``, the vector from the point to the
@@ -150,6 +177,7 @@ def signed_margins_rows(points: np.ndarray, polygon: np.ndarray, counts: np.ndar
                 points[i, k, 0], points[i, k, 1], polygon[i], counts[i])
 
 
+# ----------------------------------------------------------------------- recovery
 @njit(cache=True)
 def most_violated_edge(px: float, py: float, polygon: np.ndarray, count: int) -> int:
     """The edge ``j`` (vertices ``j``, ``j + 1``) the point lies furthest beyond."""
@@ -169,7 +197,14 @@ def most_violated_edge(px: float, py: float, polygon: np.ndarray, count: int) ->
 def step_to_capture(zx: float, zy: float, zram_margin: float, polygon: np.ndarray,
                     count: int, com: np.ndarray, force: np.ndarray, sigma: np.ndarray,
                     h: float, out: np.ndarray) -> None:
-    """Strategy 1 (derivation: :func:`.physics.step_to_capture`) into ``out`` (3,).
+    """Strategy 1: edge shift ``d (k x e)`` bringing the ZRAM point in, into ``out`` (3,).
+
+    *Derivation* (ZRAM paper Eq. 10). The edge ``JK`` of the polygon that the ZRAM point
+    lies furthest beyond is moved to ``J' = J + d (k x e)``, ``e = JK / |JK|``, ``k`` the
+    ground normal. Asking that the moment about ``G`` of ``R`` acting on the shifted edge
+    line, plus the other moments ``sigma`` (non-support contacts, the ground's normal
+    moment), have no component along ``e``: ``e . (GJ' x R + sigma) = 0``, so
+    ``d = -e . (GJ x R + sigma) / e . ((k x e) x R)``.
 
     Zero when the ZRAM point is inside, NaN when undefined.
     """
@@ -205,7 +240,15 @@ def step_to_capture(zx: float, zy: float, zram_margin: float, polygon: np.ndarra
 def solve_cross(b: np.ndarray, c: np.ndarray, out: np.ndarray) -> float:
     """Minimum-norm ``x`` with ``x × b = c`` into ``out``; returns ``|b·c| / |b|``.
 
-    Derivation: :func:`.physics.solve_cross`. NaN when ``b`` is (nearly) zero.
+    *Derivation.* ``x × b`` is orthogonal to ``b``, so only ``c_perp = c - b (b·c)/|b|²``
+    is reachable; ``x = (b × c) / |b|²`` gives ``x × b = c_perp`` (by
+    ``(b × c) × b = |b|² c - (b·c) b``) and is orthogonal to ``b``, hence of minimum norm.
+    The return value, the part of ``c`` along ``b``, is what no ``x`` can produce.
+
+    Strategy 2 (move the CoM): ``GG' × (R + Q) = Hdot_G``, so ``x = GG'``, ``b = R + Q``.
+    Strategy 3 (change the reaction's direction): ``GP × m a' = GP × m a - Hdot_G`` gives
+    ``m (a' - a) × GP = Hdot_G``, so ``x = m (a' - a)``, ``b = GP``. NaN when ``b`` is
+    (nearly) zero.
     """
     b2 = b[0] * b[0] + b[1] * b[1] + b[2] * b[2]
     if not b2 > 1e-18:
@@ -218,6 +261,7 @@ def solve_cross(b: np.ndarray, c: np.ndarray, out: np.ndarray) -> float:
     return _finite(abs(b[0] * c[0] + b[1] * c[1] + b[2] * c[2]) * math.sqrt(inverse))
 
 
+# ----------------------------------------------------------------------- a batch
 @njit(cache=True)
 def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.ndarray,
                   flags_in: np.ndarray, active: np.ndarray, com: np.ndarray,
@@ -232,7 +276,7 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
                   change_residual: np.ndarray) -> int:
     """Every criterion of rows ``0..n-1`` (see :func:`.criteria.compute_criteria`).
 
-    ``points`` (n, 6, 2) receives the ground points in :data:`MARGIN_POINTS` order.
+    ``points`` (n, P, 2) receives the ground points in :data:`GROUND_POINTS` order.
 
     Returns:
         The widest support polygon's vertex count.
@@ -286,26 +330,28 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
         # stance-fixed reconstruction, ground CoM, capture point.
         p = points[i]
         if valid:
-            p[0, 0], p[0, 1] = ground_point(support_force[0], support_force[1],
-                                            support_force[2], support_moment[0],
-                                            support_moment[1], g[0], g[1], g[2], h)
-            p[3, 0], p[3, 1] = ground_point(support_force[0], support_force[1],
-                                            support_force[2], 0.0, 0.0, g[0], g[1], g[2], h)
+            p[COP, 0], p[COP, 1] = ground_point(
+                support_force[0], support_force[1], support_force[2], support_moment[0],
+                support_moment[1], g[0], g[1], g[2], h)
+            p[ZRAM, 0], p[ZRAM, 1] = ground_point(
+                support_force[0], support_force[1], support_force[2], 0.0, 0.0,
+                g[0], g[1], g[2], h)
         else:
-            p[0, :] = _NAN
-            p[3, :] = _NAN
+            p[COP, :] = _NAN
+            p[ZRAM, :] = _NAN
         d = dhg[i]
-        p[1, 0], p[1, 1] = ground_point(d[0], d[1], d[2] + weight, d[3], d[4],
-                                        g[0], g[1], g[2], h)
+        p[ZMP, 0], p[ZMP, 1] = ground_point(d[0], d[1], d[2] + weight, d[3], d[4],
+                                            g[0], g[1], g[2], h)
         zram_model[i, 0], zram_model[i, 1] = ground_point(d[0], d[1], d[2] + weight, 0.0, 0.0,
                                                           g[0], g[1], g[2], h)
         w = fri_wrench[i]
-        p[2, 0], p[2, 1] = ground_point(w[0], w[1], w[2], w[3], w[4], w[6], w[7], w[8], h)
-        p[4, 0], p[4, 1] = g[0], g[1]
+        p[FRI, 0], p[FRI, 1] = ground_point(w[0], w[1], w[2], w[3], w[4], w[6], w[7], w[8],
+                                            h)
+        p[GCOM, 0], p[GCOM, 1] = g[0], g[1]
         height = g[2] - h
         scale = math.sqrt(height / gravity) if height > 1e-6 else _NAN  # 1 / omega
-        p[5, 0] = _finite(g[0] + com_velocity[i, 0] * scale)
-        p[5, 1] = _finite(g[1] + com_velocity[i, 1] * scale)
+        p[CAPTURE_POINT, 0] = _finite(g[0] + com_velocity[i, 0] * scale)
+        p[CAPTURE_POINT, 1] = _finite(g[1] + com_velocity[i, 1] * scale)
 
         # Support polygon (one upright sole is already convex and ordered) and margins.
         count = sole_count[i]
@@ -319,19 +365,20 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
             polygon[i, count:] = polygon[i, 0]
         else:
             polygon[i, :] = _NAN
-        for k in range(6):
+        for k in range(p.shape[0]):
             margins[i, k], vectors[i, k, 0], vectors[i, k, 1] = signed_margin(
                 p[k, 0], p[k, 1], polygon[i], count)
 
         # Recovery strategies from the measured wrenches, with P the measured CoP.
-        com_to_cop[0], com_to_cop[1], com_to_cop[2] = p[0, 0] - g[0], p[0, 1] - g[1], h - g[2]
+        com_to_cop[0], com_to_cop[1], com_to_cop[2] = (p[COP, 0] - g[0], p[COP, 1] - g[1],
+                                                       h - g[2])
         fx, fy, fz = support_force[0], support_force[1], support_force[2]
         hm = hgdot_measured[i]
         sigma[0] = hm[0] - (com_to_cop[1] * fz - com_to_cop[2] * fy)
         sigma[1] = hm[1] - (com_to_cop[2] * fx - com_to_cop[0] * fz)
         sigma[2] = hm[2] - (com_to_cop[0] * fy - com_to_cop[1] * fx)
         if valid:
-            step_to_capture(p[3, 0], p[3, 1], margins[i, 3], polygon[i], count, g,
+            step_to_capture(p[ZRAM, 0], p[ZRAM, 1], margins[i, ZRAM], polygon[i], count, g,
                             support_force, sigma, h, step[i])
             reaction[i, :] = support_force
         else:
@@ -347,13 +394,13 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
         row_flags = flags_in[i]
         if not any_support and not row_flags & CONTACT_UNKNOWN:
             row_flags |= NO_SUPPORT
-        if margins[i, 3] < 0.0:
+        if margins[i, ZRAM] < 0.0:
             row_flags |= ZRAM_OUTSIDE
-        if margins[i, 2] < 0.0:
+        if margins[i, FRI] < 0.0:
             row_flags |= FRI_OUTSIDE
-        if margins[i, 1] < 0.0:
+        if margins[i, ZMP] < 0.0:
             row_flags |= ZMP_OUTSIDE
-        if margins[i, 5] < 0.0:
+        if margins[i, CAPTURE_POINT] < 0.0:
             row_flags |= CP_OUTSIDE
         flags[i] = row_flags
     return widest

@@ -1,39 +1,31 @@
-"""The one computation path: an aligned :class:`Sample` in, a :class:`StabilityResult` out.
+"""The measurement: an aligned :class:`Sample` in, a row of a batch out; then the criteria.
 
-:class:`StabilityMonitor.update` is called by the live node for every joint-state message
-and by ``analyze`` for every joint-state sample of a bag. It never reads a clock: time is
+:class:`~.session.InputSession` (the node's and ``analyze``'s one entry point) calls
+:meth:`StabilityMonitor.measure` for every joint-state sample it has paired, and
+:meth:`StabilityMonitor.finish` for a batch of them. Nothing here reads a clock: time is
 the sample's header stamp.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from .base_state import OdometryBase
-from .criteria import (
+from .base_state import OdometryBase, StanceFootBase, fixed_frame_motion
+from .criteria import Criteria, MeasuredBatch, compute_criteria, warm_up
+from .errors import ConfigError, InputError, InputMismatchError, ModelError
+from .filters import ContactDetector, Differentiator
+from .flags import (
     ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
-    FAILED,
-    MARGIN_POINTS,
-    NO_SUPPORT,
-    OUTSIDE,
     TIME_JUMP,
     WRENCH_INVALID,
     WRENCH_MISSING,
     WRENCH_OK,
-    Criteria,
-    MeasuredBatch,
-    compute_criteria,
-    warm_up,
 )
-from .errors import ConfigError, InputError, InputMismatchError, ModelError
-from .filters import ContactDetector, Differentiator
 from .model import RobotModel, check_finite
 from .params import ContactParams, Params
 from .samples import Sample, WrenchSample
@@ -48,78 +40,7 @@ MAX_TORQUE = 1e5  # [N m]
 #: message and is skipped; further back, time jumped (a bag loop, a clock reset) [ns].
 MAX_REORDER_NS = 10_000_000
 
-__all__ = ['MARGIN_POINTS', 'StabilityMonitor', 'StabilityResult', 'describe', 'summarize']
-
-_LOCAL = pin.ReferenceFrame.LOCAL
-
-#: Diagnostic levels, as in diagnostic_msgs/DiagnosticStatus.
-OK, WARN, ERROR = 0, 1, 2
-
-
-@dataclass
-class StabilityResult:
-    """Everything the monitor computes at one instant (NaN where undefined).
-
-    Points are on the ground plane, in world axes [m]; vectors in world axes.
-
-    Attributes:
-        stamp_ns: The joint-state header stamp [ns].
-        contacts: Names of the active contacts, in parameter order.
-        com: CoM [m], (3,).
-        com_velocity: CoM velocity [m/s], (3,).
-        gcom: Ground projection of the CoM, (2,).
-        cop: Net CoP of the active support contacts from the measured wrenches, (2,).
-        cop_per_contact: CoP of each contact from its own wrench (NaN off contact).
-        zmp: Model-based ZMP from the joint and base motion, (2,).
-        fri: FRI point of the stance foot (single support only), (2,).
-        zram: ZRAM point (= CMP) from the measured ground reaction, (2,).
-        zram_model: ZRAM point from the model ground reaction ``m (a - g)``, (2,).
-        capture_point: Instantaneous capture point, (2,).
-        hg: Centroidal angular momentum ``H_G`` [kg m^2/s], (3,).
-        hgdot: ``Hdot_G`` from the model [N m], (3,).
-        hgdot_measured: ``Hdot_G`` from every measured wrench (ZRAM paper Eq. 5), (3,).
-        ground_reaction_measured: Sum of the support contacts' forces ``R`` [N], (3,).
-        support_polygon: Convex hull of the active support soles, (H, 2), CCW.
-        margins: Per point of :data:`MARGIN_POINTS`, signed distance to the polygon
-            boundary [m] (positive inside).
-        margin_vectors: Per point, vector from the point to its nearest boundary point, (2,).
-        step: Strategy 1 edge shift ``d (k × e)`` [m], (3,); zero when the ZRAM is inside.
-        com_shift: Strategy 2 ``GG'`` [m], (3,); ``com_shift_residual`` [N m].
-        com_acceleration_change: Strategy 3 ``a' - a`` [m/s^2], (3,);
-            ``com_acceleration_residual`` [N m].
-        diagnostics: ``(level, message)`` pairs, level in OK / WARN / ERROR.
-    """
-
-    stamp_ns: int
-    contacts: tuple[str, ...]
-    com: np.ndarray
-    com_velocity: np.ndarray
-    gcom: np.ndarray
-    cop: np.ndarray
-    cop_per_contact: dict[str, np.ndarray]
-    zmp: np.ndarray
-    fri: np.ndarray
-    zram: np.ndarray
-    zram_model: np.ndarray
-    capture_point: np.ndarray
-    hg: np.ndarray
-    hgdot: np.ndarray
-    hgdot_measured: np.ndarray
-    ground_reaction_measured: np.ndarray
-    support_polygon: np.ndarray
-    margins: dict[str, float]
-    margin_vectors: dict[str, np.ndarray]
-    step: np.ndarray
-    com_shift: np.ndarray
-    com_shift_residual: float
-    com_acceleration_change: np.ndarray
-    com_acceleration_residual: float
-    diagnostics: list[tuple[int, str]] = field(default_factory=list)
-
-    @property
-    def level(self) -> int:
-        """Worst diagnostic level."""
-        return max((level for level, _ in self.diagnostics), default=OK)
+__all__ = ['StabilityMonitor']
 
 
 @dataclass
@@ -131,65 +52,13 @@ class _Contact:
     wrench_frames: dict[str, int] = field(default_factory=dict)
 
 
-def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
-                 ) -> Iterator[tuple[int, str, Any]]:
-    """Every diagnostic a row can carry: ``(level, message, whether it does)``.
-
-    The one table behind :func:`describe` (one row as Python ints, for ``/diagnostics``)
-    and :func:`summarize` (whole columns as arrays, for ``analyze``): ``flags`` is a row's
-    flags or the flags column, ``states[k]`` contact ``k``'s wrench state(s).
-    """
-    ok = flags & FAILED == 0
-    yield ERROR, 'sample could not be processed', flags & FAILED != 0
-    yield WARN, 'time jumped backwards: filters reset', flags & TIME_JUMP != 0
-    yield (WARN, 'accelerations not known yet (filters starting)',
-           flags & ACCELERATION_UNKNOWN != 0)
-    for name, state in zip(contacts, states, strict=True):
-        yield WARN, f'{name}: wrench missing or stale', (state == WRENCH_MISSING) & ok
-        yield WARN, f'{name}: wrench holds NaN/Inf or absurd values', state == WRENCH_INVALID
-    yield (WARN, 'support contact state unknown (its wrench is missing, stale or invalid): '
-           'support polygon and margins undefined', flags & CONTACT_UNKNOWN != 0)
-    yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ok
-    for name, bit in OUTSIDE.items():
-        yield WARN, f'{name} outside the support polygon', flags & bit != 0
-
-
-def describe(criteria: Criteria, i: int, contacts: tuple[str, ...]) -> list[tuple[int, str]]:
-    """The diagnostics of row ``i``: ``(level, message)`` pairs."""
-    out: list[tuple[int, str]] = []
-    states = criteria.wrench_state[i].tolist()
-    for level, message, carried in _diagnostics(int(criteria.flags[i]), states, contacts):
-        if carried:
-            point = message.split(' ', 1)[0]
-            detail = ''
-            if point in OUTSIDE:
-                margin = float(criteria.margins[i, MARGIN_POINTS.index(point)])
-                detail = f' by {-margin * 1000:.0f} mm'
-            out.append((level, message + detail))
-    return out
-
-
-def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
-    """How many rows of ``criteria`` carry each warning.
-
-    Failed rows are counted by their reasons where they fail, not here.
-    """
-    counts: dict[str, int] = {}
-    states = [criteria.wrench_state[:, k] for k in range(len(contacts))]
-    for level, message, carried in _diagnostics(criteria.flags, states, contacts):
-        n = int(np.count_nonzero(carried))
-        if n and level < ERROR:
-            counts[message] = n
-    return counts
-
-
 class StabilityMonitor:
     """Compute every stability criterion of SPEC.md for a stream of aligned samples.
 
     The work is split in two: :meth:`measure` does the stateful, per-sample part (joint
     mapping, base state, filters, contact detection, Pinocchio) into a row of a
     :class:`~.criteria.MeasuredBatch`; :meth:`finish` computes every criterion for a whole
-    batch with array operations. :meth:`update` is both for one sample.
+    batch in the compiled kernel.
 
     Args:
         model: The robot model.
@@ -235,8 +104,10 @@ class StabilityMonitor:
             twist_in_world=params.base.twist_frame == 'world')
         self._gap_ns = round(params.joint_state_timeout * 1e9)
         self.key_joints = self._support_chain_joints()
+        self._stance_base = StanceFootBase(
+            self.model, self.fixed_data, [c.frame_id for c in self.contacts],
+            [c.params.support for c in self.contacts], params.ground_height)
         self._last_stamp: int | None = None
-        self._stance_anchor: tuple[int, pin.SE3] | None = None  # (contact index, oMsole)
         self._single = self.new_batch(1)
         self._neutral = self.robot.neutral()
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
@@ -257,7 +128,7 @@ class StabilityMonitor:
         for contact in self.contacts:
             contact.detector.reset()
         self._last_stamp = None
-        self._stance_anchor = None
+        self._stance_base.reset()
 
     def _support_chain_joints(self) -> frozenset[str]:
         """Names of the joints between the root and the support contacts' frames."""
@@ -294,56 +165,10 @@ class StabilityMonitor:
         return fid
 
     # ----------------------------------------------------------------- entry points
-    def update(self, sample: Sample) -> StabilityResult:
-        """Process one aligned sample: :meth:`measure` then :meth:`finish` it alone.
-
-        Raises:
-            InputError: the sample cannot be used (see :meth:`measure`).
-        """
-        return self.result(self.finish(self.measure_one(sample)), 0)
-
-    def measure_one(self, sample: Sample) -> MeasuredBatch:
-        """:meth:`measure` one sample into the monitor's own one-row batch (reused).
-
-        Raises:
-            InputError: the sample cannot be used (see :meth:`measure`).
-        """
-        batch = self._single
-        batch.clear()
-        self.measure(sample, batch)
-        return batch
-
     def finish(self, batch: MeasuredBatch) -> Criteria:
         """Every criterion for the rows of ``batch``."""
         return compute_criteria(batch, mass=self.mass, gravity=self.gravity,
                                 ground_height=self.ground_height, support=self.support)
-
-    def result(self, criteria: Criteria, i: int) -> StabilityResult:
-        """Row ``i`` of ``criteria`` as a :class:`StabilityResult`."""
-        count = int(criteria.polygon_count[i])
-        margins = criteria.margins[i]
-        return StabilityResult(
-            stamp_ns=int(criteria.stamp_ns[i]),
-            contacts=tuple(n for n, a in zip(self.contact_names, criteria.active[i],
-                                             strict=True) if a),
-            com=criteria.com[i], com_velocity=criteria.com_velocity[i],
-            gcom=criteria.gcom[i], cop=criteria.cop[i],
-            cop_per_contact={n: criteria.cop_per_contact[i, k]
-                             for k, n in enumerate(self.contact_names)},
-            zmp=criteria.zmp[i], fri=criteria.fri[i], zram=criteria.zram[i],
-            zram_model=criteria.zram_model[i], capture_point=criteria.capture_point[i],
-            hg=criteria.hg[i], hgdot=criteria.hgdot[i],
-            hgdot_measured=criteria.hgdot_measured[i],
-            ground_reaction_measured=criteria.ground_reaction_measured[i],
-            support_polygon=criteria.polygon[i, :count],
-            margins={p: float(margins[k]) for k, p in enumerate(MARGIN_POINTS)},
-            margin_vectors={p: criteria.margin_vectors[i, k]
-                            for k, p in enumerate(MARGIN_POINTS)},
-            step=criteria.step[i], com_shift=criteria.com_shift[i],
-            com_shift_residual=float(criteria.com_shift_residual[i]),
-            com_acceleration_change=criteria.com_acceleration_change[i],
-            com_acceleration_residual=float(criteria.com_acceleration_residual[i]),
-            diagnostics=describe(criteria, i, self.contact_names))
 
     def measure(self, sample: Sample, batch: MeasuredBatch) -> None:
         """Measure one aligned sample into the next row of ``batch``.
@@ -468,14 +293,12 @@ class StabilityMonitor:
         # not known yet is not differentiated (a zero would give an absurd acceleration).
         a = None
         if stance_mode:
-            v = self._stance_base(q, v, active, normal_force)
+            v = self._stance_base.place(q, v, active, normal_force)
             if velocity_known:
                 acceleration = self._acceleration_filter.update(v, dt)
-                a = None if acceleration is None else acceleration.copy()
-            stance = self._stance_index(active, normal_force)
-            if a is not None and stance is not None:
-                _, a = self._fixed_frame_motion(self.fixed_data, q, v[6:], a[6:],
-                                                self.contacts[stance].frame_id)
+                if acceleration is not None:
+                    a = self._stance_base.acceleration(q, v, acceleration, active,
+                                                       normal_force)
         elif velocity_known:
             joint_acceleration = self._acceleration_filter.update(v[6:], dt)
             if joint_acceleration is not None and base_acceleration is not None:
@@ -485,38 +308,17 @@ class StabilityMonitor:
         # last state for the hysteresis once wrenches come back).
         reported = [is_active and wrench is not None
                     for is_active, wrench in zip(active, wrench_of, strict=True)]
-        self._fill(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
-                   stance_fixed=stance_mode, velocity_known=velocity_known)
+        self.fill_row(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
+                      stance_fixed=stance_mode, velocity_known=velocity_known)
 
-    def evaluate(self, stamp_ns: int, q: np.ndarray, v: np.ndarray, a: np.ndarray | None,
-                 wrenches: list[WrenchSample | None], active: list[bool]) -> StabilityResult:
-        """Every criterion for a known state (no estimation, no filter state touched).
-
-        Args:
-            stamp_ns: Stamp of the instant [ns].
-            q: Pinocchio configuration (free-flyer base in the world).
-            v: Pinocchio velocity (base twist in base axes, then joint rates).
-            a: Pinocchio acceleration, or None when unknown (model ZMP, FRI and model
-                ``Hdot_G`` are then undefined).
-            wrenches: Per contact (parameter order), its wrench or None.
-            active: Per contact, whether it is in contact.
-
-        Raises:
-            InputMismatchError: a wrench frame is not in the URDF.
-        """
-        for contact, wrench in zip(self.contacts, wrenches, strict=True):
-            if wrench is not None:
-                self._wrench_frame_id(contact, wrench.frame)
-        batch = self.new_batch(1)
-        states = [WRENCH_MISSING if w is None else WRENCH_OK for w in wrenches]
-        self._fill(batch, stamp_ns, q, v, a, wrenches, active, 0, states)
-        return self.result(self.finish(batch), 0)
-
-    def _fill(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
+    def fill_row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
               a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
               flags: int, wrench_state: list[int], *, stance_fixed: bool = False,
               velocity_known: bool = True) -> None:
         """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
+
+        The measurement of a known state (``q``, ``v``, ``a``; wrench frames checked by
+        :meth:`check_wrench`); :meth:`measure` calls it after the estimation.
 
         ``velocity_known`` false (differentiated joint velocities, first sample): ``v`` is
         a placeholder, so ``H_G``, the CoM velocity and the capture point are undefined.
@@ -577,7 +379,7 @@ class StabilityMonitor:
         if supporting == 1 and a is not None:
             stance = next(k for k, c in enumerate(self.contacts)
                           if active[k] and c.params.support)
-            anchor = self._stance_anchor
+            anchor = self._stance_base.anchor
             if stance_fixed and anchor is not None and anchor[0] == stance:
                 batch.fri_wrench[i, :3] = data.dhg.linear + self._weight
                 batch.fri_wrench[i, 3:6] = data.dhg.angular
@@ -589,35 +391,6 @@ class StabilityMonitor:
             batch.fri_wrench[i] = np.nan
         batch.size = i + 1
 
-    # ----------------------------------------------------------------- stance foot
-    def _fixed_frame_motion(self, data: pin.Data, q: np.ndarray, joint_velocity: np.ndarray,
-                            joint_acceleration: np.ndarray, frame_id: int
-                            ) -> tuple[np.ndarray, np.ndarray]:
-        """Base twist and acceleration that keep ``frame_id`` at rest, given the joint motion.
-
-        With the frame's twist ``nu_f = Ad(fMb) v_b + nu_j`` (``nu_j``: its twist from the
-        joint rates alone, base at rest) and spatial acceleration
-        ``alpha_f = Ad(fMb) a_b + alpha_0`` (``alpha_0``: with ``a_b = 0``), setting both to
-        zero gives ``v_b = -bMf · nu_j`` and ``a_b = -bMf · alpha_0`` (Pinocchio's base
-        ``v``, ``a`` are the body twist and its derivative in the base frame).
-
-        Returns:
-            ``(v, a)``, full Pinocchio velocity and acceleration vectors.
-        """
-        model = self.model
-        v = np.zeros(model.nv)
-        v[6:] = joint_velocity
-        a = np.zeros(model.nv)
-        a[6:] = joint_acceleration
-        pin.forwardKinematics(model, data, q, v)
-        frame_in_base = data.oMi[1].actInv(pin.updateFramePlacement(model, data, frame_id))
-        nu_j = pin.getFrameVelocity(model, data, frame_id, _LOCAL)
-        v[:6] = -frame_in_base.act(nu_j).vector
-        pin.forwardKinematics(model, data, q, v, a)
-        alpha_0 = pin.getFrameAcceleration(model, data, frame_id, _LOCAL)
-        a[:6] = -frame_in_base.act(alpha_0).vector
-        return v, a
-
     def _fri_wrench(self, q: np.ndarray, joint_velocity: np.ndarray,
                     joint_acceleration: np.ndarray, stance_frame_id: int) -> np.ndarray:
         """Ground reaction, ``Hdot_G`` and CoM of the stance-foot-fixed motion, (9,).
@@ -625,63 +398,17 @@ class StabilityMonitor:
         The FRI point is where the ground reaction would have to act for the stance foot
         to stay at rest (FRI paper Eq. 6-8: the tangential moment, about F, of gravity and
         inertia of every segment but the foot, plus the foot's weight, vanishes). For the
-        motion reconstructed with the foot at rest (:meth:`_fixed_frame_motion`) the foot
+        motion reconstructed with the foot at rest (:func:`.fixed_frame_motion`) the foot
         has no acceleration and no Hdot, so that sum over all segments *is* the total one,
         and F is the ZMP of the reconstructed motion: the ground point of the wrench
         ``(m (a'_G - g_vec), Hdot'_G)`` about the CoM.
         """
         data = self.fixed_data
-        v, a = self._fixed_frame_motion(data, q, joint_velocity, joint_acceleration,
-                                        stance_frame_id)
+        v, a = fixed_frame_motion(self.model, data, q, joint_velocity, joint_acceleration,
+                                  stance_frame_id)
         pin.computeCentroidalMomentumTimeVariation(self.model, data, q, v, a)
         out = np.empty(9)
         out[:3] = data.dhg.linear + self._weight
         out[3:6] = data.dhg.angular
         out[6:] = data.com[0]
         return out
-
-    def _stance_index(self, active: list[bool], normal_force: list[float]) -> int | None:
-        """The stance contact: the active support contact with the largest normal force."""
-        best, best_force = None, -np.inf
-        for i, contact in enumerate(self.contacts):
-            if active[i] and contact.params.support and normal_force[i] > best_force:
-                best, best_force = i, normal_force[i]
-        return best
-
-    def _stance_base(self, q: np.ndarray, v: np.ndarray, active: list[bool],
-                     normal_force: list[float]) -> np.ndarray:
-        """Set the base pose in ``q`` and return ``v`` with the stance sole flat and fixed.
-
-        The first stance sole is placed at the world origin, yaw zero. When the stance
-        contact changes, the new stance sole is anchored where the kinematics put it,
-        levelled onto the ground plane (roll, pitch zeroed; yaw kept).
-        """
-        stance = self._stance_index(active, normal_force)
-        if stance is None:
-            stance = 0 if self._stance_anchor is None else self._stance_anchor[0]
-        fid = self.contacts[stance].frame_id
-        if self._stance_anchor is None or self._stance_anchor[0] != stance:
-            if self._stance_anchor is None:
-                placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, self.ground_height]))
-            else:
-                # Where the previous anchor puts the new stance sole now.
-                self._place_base(q, *self._stance_anchor)
-                pin.forwardKinematics(self.model, self.data, q)
-                current = pin.updateFramePlacement(self.model, self.data, fid)
-                yaw = float(np.arctan2(current.rotation[1, 0], current.rotation[0, 0]))
-                placement = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, yaw),
-                                    np.array([current.translation[0], current.translation[1],
-                                              self.ground_height]))
-            self._stance_anchor = (stance, placement)
-        self._place_base(q, *self._stance_anchor)
-        v_fixed, _ = self._fixed_frame_motion(self.fixed_data, q, v[6:], np.zeros(len(v) - 6),
-                                              fid)
-        return v_fixed
-
-    def _place_base(self, q: np.ndarray, stance: int, world_to_sole: pin.SE3) -> None:
-        """Set ``q[0:7]`` so that the sole of ``stance`` sits at ``world_to_sole``."""
-        fid = self.contacts[stance].frame_id
-        q[:7] = pin.SE3ToXYZQUAT(pin.SE3.Identity())
-        pin.forwardKinematics(self.model, self.fixed_data, q)
-        sole_in_root = pin.updateFramePlacement(self.model, self.fixed_data, fid)
-        q[:7] = pin.SE3ToXYZQUAT(world_to_sole * sole_in_root.inverse())

@@ -1,4 +1,9 @@
-"""Parameters: one frozen dataclass tree, validated as a whole, shared by node and ``analyze``.
+"""Parameters: one table, one frozen dataclass tree, validated as a whole.
+
+:data:`PARAMETERS` and :data:`CONTACT_PARAMETERS` say everything about each parameter
+(key, type, default, description with unit, check); the dataclasses take their defaults
+from them, :func:`params_from_flat` validates by them, the node declares them with their
+descriptions, and :func:`markdown_table` writes the README's table (a test keeps it equal).
 
 The ROS 2 parameter file is the source of truth. Its ``ros__parameters`` mapping is flattened
 to dotted names (``base.source``, ``left_foot.frame``), which are both the ROS parameter names
@@ -8,8 +13,6 @@ as a :class:`~stability_monitor.core.errors.ConfigError` whose message names the
 
 from __future__ import annotations
 
-import difflib
-import math
 import os
 import re
 from collections.abc import Mapping
@@ -21,32 +24,140 @@ import numpy as np
 import yaml
 
 from .errors import ConfigError
+from .param_checks import (
+    at_least_one,
+    at_most_one,
+    choice,
+    flat_vertices,
+    not_negative,
+    positive,
+    sole_polygon,
+    suggest,
+    typed,
+)
 
 NODE_NAME = 'stability_monitor'
 BASE_SOURCES = ('odometry', 'stance_foot')
 VELOCITY_SOURCES = ('auto', 'message', 'differentiate')
 TWIST_FRAMES = ('child', 'world')
 
+#: The default of a key every contact must set.
+REQUIRED: Any = object()
 
+
+# ----------------------------------------------------------------------- the table
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter: everything about it, in one place.
+
+    Attributes:
+        key: Flat ROS parameter name; a contact's keys are ``<c>.<key>``.
+        kind: Python type of the value in the file (``float``, ``int``, ``str``,
+            ``bool``, ``list``).
+        default: Value when absent (:data:`REQUIRED`: must be given).
+        description: What it does, with its unit in brackets.
+        check: ``check(key, value) -> value``: validation (and conversion) beyond the
+            type, raising :class:`ConfigError` naming the key.
+        to_flat: The stored value back to its file form (default: as stored).
+        node_only: Used by the live node only (``analyze`` accepts and ignores it).
+    """
+
+    key: str
+    kind: type
+    default: Any
+    description: str
+    check: Any = None
+    to_flat: Any = None
+    node_only: bool = False
+
+    @property
+    def attribute(self) -> str:
+        """The dataclass field it fills (``base.frame`` -> ``frame`` of ``base``)."""
+        return self.key.rsplit('.', 1)[-1]
+
+
+#: Every parameter of the monitor but the contacts' own keys, in documentation order.
+PARAMETERS: tuple[Parameter, ...] = (
+    Parameter('robot_description_file', str, '',
+              'URDF file; `${VAR}` expanded, relative to the parameter file; empty: the '
+              '`robot_description` topic'),
+    Parameter('world_frame', str, 'world', 'frame of every output'),
+    Parameter('gravity', float, 9.81, 'gravity along -z of the world [m/s²]', positive),
+    Parameter('ground_height', float, 0.0, 'height of the ground plane [m]'),
+    Parameter('base.source', str, 'odometry',
+              '`odometry`, or `stance_foot` (stance sole assumed flat and fixed)',
+              choice(BASE_SOURCES)),
+    Parameter('base.odometry_topic', str, 'odom', '`nav_msgs/Odometry` of `base.frame`'),
+    Parameter('base.frame', str, 'base_link',
+              'URDF link whose pose the odometry reports (rigid on the root link)'),
+    Parameter('base.twist_frame', str, 'child',
+              'axes of the odometry twist: `child` (`child_frame_id`, ROS) or `world`',
+              choice(TWIST_FRAMES)),
+    Parameter('contacts', list, ['left_foot', 'right_foot'],
+              'contact names; each has the `<c>.` keys below'),
+    Parameter('wrench_timeout', float, 0.02,
+              'a wrench stamped further than this from the joint state counts as missing '
+              '[s]', positive),
+    Parameter('odometry_timeout', float, 0.05,
+              'odometry stamped further than this from the joint state counts as missing; '
+              'a longer gap between odometry messages restarts the base filter [s]',
+              positive),
+    Parameter('sync_timeout', float, 0.002,
+              'longest a joint state waits for the inputs of its cycle [s]', positive),
+    Parameter('joint_state_timeout', float, 0.1,
+              'joints of another `joint_states` publisher are used up to this age; a '
+              'longer gap between joint states restarts the filters [s]', positive),
+    Parameter('joint_states_topic', str, 'joint_states', '`sensor_msgs/JointState` input'),
+    Parameter('velocity_source', str, 'auto',
+              '`auto`, `message` or `differentiate` joint velocities',
+              choice(VELOCITY_SOURCES)),
+    Parameter('acceleration_cutoff', float, 50.0,
+              'low-pass cut-off of differentiated velocities [Hz]', positive),
+    Parameter('contact_release_ratio', float, 0.6,
+              'hysteresis: a contact is released below this fraction of its threshold',
+              at_most_one),
+    Parameter('publish_every', int, 1, 'node: publish one sample in N', at_least_one,
+              node_only=True),
+    Parameter('markers_rate', float, 20.0, 'node: rate of `~/markers` [Hz] (0: off)',
+              not_negative, node_only=True),
+)
+
+#: The keys of each contact ``<c>``.
+CONTACT_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter('frame', str, REQUIRED, 'URDF frame on the sole surface, z along the sole '
+              'normal'),
+    Parameter('wrench_topic', str, REQUIRED,
+              '`geometry_msgs/WrenchStamped` the environment exerts on the robot'),
+    Parameter('sole_vertices', list, REQUIRED,
+              '`x1, y1, x2, y2, …` in `<c>.frame`, convex [m]', sole_polygon,
+              flat_vertices),
+    Parameter('contact_force_threshold', float, 30.0,
+              'normal force that makes the contact active [N]', positive),
+    Parameter('support', bool, True,
+              '`false`: a hand or tool contact, counted in `R` and `Hdot_G`, not in the '
+              'support polygon'),
+)
+
+
+def _default(key: str, table: tuple[Parameter, ...] = PARAMETERS) -> Any:
+    return next(p.default for p in table if p.key == key)
+
+
+# ----------------------------------------------------------------------- dataclasses
 @dataclass(frozen=True)
 class ContactParams:
     """One contact (a foot, or a hand/tool when ``support`` is false).
 
-    Attributes:
-        name: Contact name, as listed in ``contacts``.
-        frame: URDF frame on the contact surface, z along the surface normal.
-        wrench_topic: Topic of the ``WrenchStamped`` the environment exerts on the robot.
-        sole_vertices: Sole polygon in ``frame`` [m], shape (N, 2), counter-clockwise.
-        contact_force_threshold: Normal force above which the contact is active [N].
-        support: Whether the contact's sole counts in the support polygon.
+    Attributes: see :data:`CONTACT_PARAMETERS`; ``name`` as listed in ``contacts``,
+    ``sole_vertices`` (N, 2) counter-clockwise in ``frame`` [m].
     """
 
     name: str
     frame: str
     wrench_topic: str
     sole_vertices: tuple[tuple[float, float], ...]
-    contact_force_threshold: float = 30.0
-    support: bool = True
+    contact_force_threshold: float = _default('contact_force_threshold', CONTACT_PARAMETERS)
+    support: bool = _default('support', CONTACT_PARAMETERS)
 
     @property
     def sole_vertices_in_frame(self) -> np.ndarray:
@@ -56,69 +167,34 @@ class ContactParams:
 
 @dataclass(frozen=True)
 class BaseParams:
-    """Where the floating-base state comes from.
+    """Where the floating-base state comes from (the ``base.`` keys of :data:`PARAMETERS`)."""
 
-    Attributes:
-        source: ``odometry`` (pose and twist from the odometry topic) or ``stance_foot``
-            (the stance sole is assumed flat and fixed on the ground).
-        odometry_topic: Topic of the ``nav_msgs/Odometry`` input.
-        frame: URDF link whose pose the odometry reports; must be rigidly attached to the
-            URDF root link.
-        twist_frame: Axes of the odometry twist: ``child`` (``child_frame_id``, the ROS
-            convention) or ``world`` (bridges that publish the world-axes twist).
-    """
-
-    source: str = 'odometry'
-    odometry_topic: str = 'odom'
-    frame: str = 'base_link'
-    twist_frame: str = 'child'
+    source: str = _default('base.source')
+    odometry_topic: str = _default('base.odometry_topic')
+    frame: str = _default('base.frame')
+    twist_frame: str = _default('base.twist_frame')
 
 
 @dataclass(frozen=True)
 class Params:
-    """Every setting of the monitor.
-
-    Attributes:
-        robot_description_file: URDF path (``${VAR}`` expanded); empty: use the
-            ``robot_description`` topic.
-        world_frame: Frame of every published point.
-        gravity: Magnitude of gravity, along -z of the world [m/s^2].
-        ground_height: Height of the ground plane in the world [m].
-        base: Floating-base source.
-        contacts: The contacts, in the order of the ``contacts`` list.
-        wrench_timeout: A wrench stamped further than this from the joint state (before
-            or after) counts as missing [s].
-        odometry_timeout: Odometry stamped further than this from the joint state counts
-            as missing [s].
-        joint_states_topic: Topic of the ``sensor_msgs/JointState`` input.
-        velocity_source: ``auto`` (message velocities when present, else differentiate),
-            ``message`` or ``differentiate``.
-        acceleration_cutoff: Cut-off of the first-order low-pass applied to differentiated
-            velocities [Hz].
-        contact_release_ratio: A contact is released when its normal force falls below this
-            fraction of its threshold (hysteresis).
-        publish_every: Publish one result out of this many samples (node only).
-        sync_timeout: Longest a joint state waits for the inputs of its stamp that publish
-            at its rate [s] (live: since it arrived; ``analyze``: on the log-time axis).
-        joint_state_timeout: Joints carried by another ``joint_states`` publisher (a hand
-            driver) are used when their latest message is at most this old [s].
-    """
+    """Every setting of the monitor; each field is described in :data:`PARAMETERS`."""
 
     contacts: tuple[ContactParams, ...]
-    robot_description_file: str = ''
-    world_frame: str = 'world'
-    gravity: float = 9.81
-    ground_height: float = 0.0
+    robot_description_file: str = _default('robot_description_file')
+    world_frame: str = _default('world_frame')
+    gravity: float = _default('gravity')
+    ground_height: float = _default('ground_height')
     base: BaseParams = field(default_factory=BaseParams)
-    wrench_timeout: float = 0.02
-    odometry_timeout: float = 0.05
-    joint_states_topic: str = 'joint_states'
-    velocity_source: str = 'auto'
-    acceleration_cutoff: float = 50.0
-    contact_release_ratio: float = 0.6
-    publish_every: int = 1
-    sync_timeout: float = 0.002
-    joint_state_timeout: float = 0.1
+    wrench_timeout: float = _default('wrench_timeout')
+    odometry_timeout: float = _default('odometry_timeout')
+    sync_timeout: float = _default('sync_timeout')
+    joint_state_timeout: float = _default('joint_state_timeout')
+    joint_states_topic: str = _default('joint_states_topic')
+    velocity_source: str = _default('velocity_source')
+    acceleration_cutoff: float = _default('acceleration_cutoff')
+    contact_release_ratio: float = _default('contact_release_ratio')
+    publish_every: int = _default('publish_every')
+    markers_rate: float = _default('markers_rate')
 
     def contact(self, name: str) -> ContactParams:
         """The contact called ``name``."""
@@ -128,68 +204,7 @@ class Params:
         raise KeyError(name)
 
 
-# Flat keys (ROS parameter names) of the scalar settings, with their Python type.
-_TOP_KEYS: dict[str, type] = {
-    'robot_description_file': str,
-    'world_frame': str,
-    'gravity': float,
-    'ground_height': float,
-    'base.source': str,
-    'base.odometry_topic': str,
-    'base.frame': str,
-    'base.twist_frame': str,
-    'contacts': list,
-    'wrench_timeout': float,
-    'odometry_timeout': float,
-    'joint_states_topic': str,
-    'velocity_source': str,
-    'acceleration_cutoff': float,
-    'contact_release_ratio': float,
-    'publish_every': int,
-    'sync_timeout': float,
-    'joint_state_timeout': float,
-}
-_CONTACT_KEYS: dict[str, type] = {
-    'frame': str,
-    'wrench_topic': str,
-    'sole_vertices': list,
-    'contact_force_threshold': float,
-    'support': bool,
-}
-
-
-#: Description of every parameter (ROS parameter descriptors, docs); ``<c>`` is a contact.
-DESCRIPTIONS: dict[str, str] = {
-    'robot_description_file': 'URDF file (${VAR} expanded); empty: use the robot_description '
-                              'topic',
-    'world_frame': 'frame_id of every output',
-    'gravity': 'gravity magnitude along -z of the world [m/s^2]',
-    'ground_height': 'height of the ground plane in the world [m]',
-    'base.source': 'odometry | stance_foot (stance sole assumed flat and fixed)',
-    'base.odometry_topic': 'nav_msgs/Odometry of base.frame',
-    'base.frame': 'URDF link whose pose the odometry reports (rigid on the root link)',
-    'base.twist_frame': 'child | world: axes of the odometry twist (ROS: child_frame_id)',
-    'contacts': 'contact names; each has <name>.frame, .wrench_topic, .sole_vertices, ...',
-    'wrench_timeout': 'a wrench stamped further than this from the joint state counts as '
-                      'missing [s]',
-    'odometry_timeout': 'odometry stamped further than this from the joint state counts as '
-                        'missing [s]',
-    'joint_states_topic': 'sensor_msgs/JointState input',
-    'velocity_source': 'auto | message | differentiate (joint velocities)',
-    'acceleration_cutoff': 'low-pass cut-off of differentiated velocities [Hz]',
-    'contact_release_ratio': 'a contact is released below this fraction of its threshold',
-    'publish_every': 'publish one result out of this many samples',
-    'sync_timeout': 'longest a joint state waits for the inputs of its stamp [s]',
-    'joint_state_timeout': 'joints of another joint_states publisher are used up to this '
-                           'age [s]',
-    '<c>.frame': 'URDF frame on the contact surface, z along its normal',
-    '<c>.wrench_topic': 'geometry_msgs/WrenchStamped the environment exerts on the robot',
-    '<c>.sole_vertices': 'sole polygon x1, y1, x2, y2, ... in <c>.frame [m], convex',
-    '<c>.contact_force_threshold': 'normal force above which the contact is active [N]',
-    '<c>.support': 'true: counts in the support polygon; false: a hand or tool contact',
-}
-
-
+# ----------------------------------------------------------------------- flat form
 def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     """Flatten nested mappings to dotted keys, as ROS 2 does with parameter files."""
     flat: dict[str, Any] = {}
@@ -202,104 +217,73 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+def _stored(params: Params, key: str) -> Any:
+    holder: Any = params.base if key.startswith('base.') else params
+    return getattr(holder, key.rsplit('.', 1)[-1])
+
+
 def as_flat(params: Params) -> dict[str, Any]:
     """The flat (ROS parameter) form of validated parameters, with canonical types."""
-    flat: dict[str, Any] = {
-        'robot_description_file': params.robot_description_file,
-        'world_frame': params.world_frame, 'gravity': params.gravity,
-        'ground_height': params.ground_height, 'base.source': params.base.source,
-        'base.odometry_topic': params.base.odometry_topic, 'base.frame': params.base.frame,
-        'base.twist_frame': params.base.twist_frame,
-        'contacts': [c.name for c in params.contacts],
-        'wrench_timeout': params.wrench_timeout, 'odometry_timeout': params.odometry_timeout,
-        'joint_states_topic': params.joint_states_topic,
-        'velocity_source': params.velocity_source,
-        'acceleration_cutoff': params.acceleration_cutoff,
-        'contact_release_ratio': params.contact_release_ratio,
-        'publish_every': params.publish_every,
-        'sync_timeout': params.sync_timeout,
-        'joint_state_timeout': params.joint_state_timeout,
-    }
-    for c in params.contacts:
-        flat[f'{c.name}.frame'] = c.frame
-        flat[f'{c.name}.wrench_topic'] = c.wrench_topic
-        flat[f'{c.name}.sole_vertices'] = [v for xy in c.sole_vertices for v in xy]
-        flat[f'{c.name}.contact_force_threshold'] = c.contact_force_threshold
-        flat[f'{c.name}.support'] = c.support
+    flat: dict[str, Any] = {}
+    for parameter in PARAMETERS:
+        value = ([c.name for c in params.contacts] if parameter.key == 'contacts'
+                 else _stored(params, parameter.key))
+        flat[parameter.key] = value
+    for contact in params.contacts:
+        for parameter in CONTACT_PARAMETERS:
+            value = getattr(contact, parameter.attribute)
+            flat[f'{contact.name}.{parameter.key}'] = (
+                parameter.to_flat(value) if parameter.to_flat else value)
     return flat
+
+
+def parameter_of(key: str) -> Parameter | None:
+    """The table entry of a flat key (a contact key by its ``<c>.`` suffix)."""
+    for parameter in PARAMETERS:
+        if parameter.key == key:
+            return parameter
+    if '.' in key:
+        suffix = key.split('.', 1)[1]
+        for parameter in CONTACT_PARAMETERS:
+            if parameter.key == suffix:
+                return parameter
+    return None
 
 
 def description(key: str) -> str:
     """Description of a flat parameter name."""
-    if key in DESCRIPTIONS:
-        return DESCRIPTIONS[key]
-    return DESCRIPTIONS.get('<c>.' + key.split('.', 1)[-1], '')
+    parameter = parameter_of(key)
+    return '' if parameter is None else parameter.description.replace('`', '')
 
 
-def _typed(key: str, value: Any, kind: type) -> Any:
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f'parameter {key!r} must be a number, got {value!r}')
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f'parameter {key!r} must be finite, got {value!r}')
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f'parameter {key!r} must be an integer, got {value!r}')
-        return value
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f'parameter {key!r} must be true or false, got {value!r}')
-        return value
-    if kind is str:
-        if not isinstance(value, str):
-            raise ConfigError(f'parameter {key!r} must be a string, got {value!r}')
-        return value
-    if not isinstance(value, list | tuple):
-        raise ConfigError(f'parameter {key!r} must be a list, got {value!r}')
-    return list(value)
+def markdown_table() -> str:
+    """The README's parameter table, from :data:`PARAMETERS` (a test keeps them equal)."""
+    def shown(value: Any) -> str:
+        if value is REQUIRED:
+            return '—'
+        if isinstance(value, bool):
+            return f'`{str(value).lower()}`'
+        if isinstance(value, list):
+            return f'`[{", ".join(map(str, value))}]`'
+        return f'`{value}`' if value != '' else '`""`'
+    lines = ['| parameter | default | meaning |', '|---|---|---|']
+    for parameter in PARAMETERS:
+        lines.append(f'| `{parameter.key}` | {shown(parameter.default)} | '
+                     f'{parameter.description} |')
+    for parameter in CONTACT_PARAMETERS:
+        lines.append(f'| `<c>.{parameter.key}` | {shown(parameter.default)} | '
+                     f'{parameter.description} |')
+    return '\n'.join(lines)
 
 
-def _suggest(key: str, valid: list[str]) -> str:
-    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
-    return f' (did you mean {close[0]!r}?)' if close else ''
-
-
-def _sole_polygon(key: str, values: list[Any]) -> tuple[tuple[float, float], ...]:
-    numbers = [_typed(key, v, float) for v in values]
-    if len(numbers) % 2 or len(numbers) < 6:
-        raise ConfigError(
-            f'parameter {key!r} must list at least 3 vertices as x1, y1, x2, y2, ... '
-            f'(got {len(numbers)} numbers)')
-    vertices = np.asarray(numbers).reshape(-1, 2)
-    edges = np.roll(vertices, -1, axis=0) - vertices
-    following = np.roll(edges, -1, axis=0)
-    turns = edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]
-    scale = float(np.max(np.abs(edges))) ** 2
-    if np.all(turns > 1e-9 * scale):
-        ordered = vertices
-    elif np.all(turns < -1e-9 * scale):
-        ordered = vertices[::-1]
-    else:
-        raise ConfigError(
-            f'parameter {key!r} must be a strictly convex polygon with vertices in order '
-            '(counter-clockwise seen from above the sole)')
-    return tuple((float(x), float(y)) for x, y in ordered)
-
-
-def _positive(key: str, value: float, *, upper: float | None = None) -> float:
-    if value <= 0.0 or (upper is not None and value > upper):
-        bound = f' and at most {upper}' if upper is not None else ''
-        raise ConfigError(f'parameter {key!r} must be positive{bound}, got {value}')
-    return value
-
-
-def _choice(key: str, value: str, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        raise ConfigError(f'parameter {key!r} must be one of {", ".join(choices)}; '
-                          f'got {value!r}{_suggest(value, list(choices))}')
-    return value
+def _value(parameter: Parameter, key: str, flat: Mapping[str, Any]) -> Any:
+    """The validated value of ``key`` (default when absent)."""
+    if key not in flat:
+        if parameter.default is REQUIRED:
+            raise ConfigError(f'missing parameter {key!r}')
+        return parameter.default
+    value = typed(key, flat[key], parameter.kind)
+    return parameter.check(key, value) if parameter.check else value
 
 
 def params_from_flat(flat: Mapping[str, Any]) -> Params:
@@ -315,8 +299,8 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
         ConfigError: naming the first bad key: unknown (with the nearest valid key), of the
             wrong type, out of range, or a sole polygon that is not convex.
     """
-    contacts_value = flat.get('contacts', ['left_foot', 'right_foot'])
-    names = [_typed('contacts', n, str) for n in _typed('contacts', contacts_value, list)]
+    contacts_value = flat.get('contacts', _default('contacts'))
+    names = [typed('contacts', n, str) for n in typed('contacts', contacts_value, list)]
     if not names:
         raise ConfigError("parameter 'contacts' must name at least one contact")
     if len(set(names)) != len(names):
@@ -324,71 +308,28 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
     for name in names:
         if '.' in name or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', name):
             raise ConfigError(f"parameter 'contacts': {name!r} is not a valid parameter name")
-    valid = list(_TOP_KEYS) + [f'{n}.{k}' for n in names for k in _CONTACT_KEYS]
+    valid = [p.key for p in PARAMETERS] + [f'{n}.{p.key}' for n in names
+                                           for p in CONTACT_PARAMETERS]
     for key in flat:
         if key not in valid:
             prefix = key.split('.', 1)[0]
             if '.' in key and prefix not in names and prefix != 'base':
                 hint = f' ({prefix!r} is not listed in contacts: {names})'
             else:
-                hint = _suggest(key, valid)
+                hint = suggest(key, valid)
             raise ConfigError(f'unknown parameter {key!r}{hint}')
-    values = {k: _typed(k, v, _TOP_KEYS[k]) for k, v in flat.items() if k in _TOP_KEYS}
-
-    contacts = []
-    for name in names:
-        def get(sub: str, name: str = name) -> Any:
-            key = f'{name}.{sub}'
-            if key not in flat:
-                raise ConfigError(f'missing parameter {key!r}')
-            return _typed(key, flat[key], _CONTACT_KEYS[sub])
-        threshold_key = f'{name}.contact_force_threshold'
-        threshold = (_typed(threshold_key, flat[threshold_key], float)
-                     if threshold_key in flat else 30.0)
-        support_key = f'{name}.support'
-        contacts.append(ContactParams(
-            name=name,
-            frame=get('frame'),
-            wrench_topic=get('wrench_topic'),
-            sole_vertices=_sole_polygon(f'{name}.sole_vertices', get('sole_vertices')),
-            contact_force_threshold=_positive(threshold_key, threshold),
-            support=_typed(support_key, flat[support_key], bool) if support_key in flat
-            else True,
-        ))
+    values = {p.key: _value(p, p.key, flat) for p in PARAMETERS if p.key != 'contacts'}
+    contacts = tuple(
+        ContactParams(name=name, **{p.attribute: _value(p, f'{name}.{p.key}', flat)
+                                    for p in CONTACT_PARAMETERS})
+        for name in names)
     if not any(c.support for c in contacts):
         raise ConfigError("parameter 'contacts': at least one contact must have support: true")
-
-    base = BaseParams(
-        source=_choice('base.source', values.get('base.source', 'odometry'), BASE_SOURCES),
-        odometry_topic=values.get('base.odometry_topic', 'odom'),
-        frame=values.get('base.frame', 'base_link'),
-        twist_frame=_choice('base.twist_frame', values.get('base.twist_frame', 'child'),
-                            TWIST_FRAMES),
-    )
-    publish_every = values.get('publish_every', 1)
-    if publish_every < 1:
-        raise ConfigError(f"parameter 'publish_every' must be at least 1, got {publish_every}")
-    return Params(
-        contacts=tuple(contacts),
-        robot_description_file=values.get('robot_description_file', ''),
-        world_frame=values.get('world_frame', 'world') or 'world',
-        gravity=_positive('gravity', values.get('gravity', 9.81)),
-        ground_height=values.get('ground_height', 0.0),
-        base=base,
-        wrench_timeout=_positive('wrench_timeout', values.get('wrench_timeout', 0.02)),
-        odometry_timeout=_positive('odometry_timeout', values.get('odometry_timeout', 0.05)),
-        joint_states_topic=values.get('joint_states_topic', 'joint_states'),
-        velocity_source=_choice('velocity_source', values.get('velocity_source', 'auto'),
-                                VELOCITY_SOURCES),
-        acceleration_cutoff=_positive('acceleration_cutoff',
-                                      values.get('acceleration_cutoff', 50.0)),
-        contact_release_ratio=_positive('contact_release_ratio',
-                                        values.get('contact_release_ratio', 0.6), upper=1.0),
-        publish_every=publish_every,
-        sync_timeout=_positive('sync_timeout', values.get('sync_timeout', 0.002)),
-        joint_state_timeout=_positive('joint_state_timeout',
-                                      values.get('joint_state_timeout', 0.1)),
-    )
+    base = BaseParams(**{key.split('.', 1)[1]: value for key, value in values.items()
+                         if key.startswith('base.')})
+    top = {key: value for key, value in values.items() if not key.startswith('base.')}
+    top['world_frame'] = top['world_frame'] or _default('world_frame')
+    return Params(contacts=contacts, base=base, **top)
 
 
 def ros_parameters(document: Any, *, node_name: str = NODE_NAME) -> dict[str, Any]:

@@ -36,7 +36,8 @@ import numpy as np
 
 from .criteria import Criteria
 from .errors import InputError
-from .monitor import ERROR, WARN, StabilityMonitor
+from .flags import ERROR, WARN
+from .monitor import StabilityMonitor
 from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
 
 #: Messages kept per input for pairing (at 1 kHz, 64 ms).
@@ -140,12 +141,20 @@ class InputSession:
         capacity: Rows computed together at most (the results do not depend on it).
         keep_failed_rows: Give a row (every field undefined) to a joint state that cannot
             be used, as ``analyze`` does; the node only counts it.
+        backlog_grace: How much longer than ``sync_timeout`` a joint state may wait when
+            a message arrives [s]. ``analyze`` (0): the arrival times are the log times,
+            so a message arriving after the deadline came too late. The node (> 0): its
+            arrival times are when a callback ran, and a node that is behind runs the
+            callbacks of messages that came long ago; it releases joint states on time
+            with :meth:`poll` when it has nothing else to do, which is when its arrival
+            times are true.
     """
 
     def __init__(self, monitor: StabilityMonitor, sink: Sink, *,
                  report: Reporter | None = None, capacity: int = 1,
-                 keep_failed_rows: bool = False) -> None:
+                 keep_failed_rows: bool = False, backlog_grace: float = 0.0) -> None:
         self.monitor = monitor
+        self._grace_ns = round(backlog_grace * 1e9)
         params = monitor.params
         self.params = params
         self._sink = sink
@@ -165,12 +174,13 @@ class InputSession:
         self._key_joints = monitor.key_joints
         self._pending: deque[_Pending] = deque()
         self.measured = 0  # samples measured into rows
+        self.timed_out = 0  # joint states released by sync_timeout, not by their inputs
         self.skipped = 0  # samples that could not be used
 
     # ------------------------------------------------------------------ inputs
     def add_wrench(self, contact: str, wrench: WrenchSample, now_ns: int) -> None:
         """A wrench of ``contact``; one in an empty or unknown frame is dropped (reported)."""
-        self.poll(now_ns)
+        self.poll(now_ns - self._grace_ns)
         try:
             self.monitor.check_wrench(contact, wrench)
         except InputError as err:
@@ -181,7 +191,7 @@ class InputSession:
 
     def add_odometry(self, odometry: OdometrySample, now_ns: int) -> None:
         """An odometry message; one in other frames than the parameters' is dropped."""
-        self.poll(now_ns)
+        self.poll(now_ns - self._grace_ns)
         params = self.params
         frame, child = odometry.frame_id, odometry.child_frame_id
         if frame and frame != params.world_frame:
@@ -197,7 +207,7 @@ class InputSession:
 
     def add_joint_state(self, joints: JointStateSample, now_ns: int) -> None:
         """A joint-state message: a sample, or joints of another publisher."""
-        self.poll(now_ns)
+        self.poll(now_ns - self._grace_ns)
         names = joints.names
         missing = _NONE if self._model_joints.issubset(names) else \
             self._model_joints.difference(names)
@@ -229,7 +239,7 @@ class InputSession:
 
     def add_undecodable_joint_state(self, error: str, now_ns: int) -> None:
         """A ``joint_states`` message that could not be decoded (a row if rows are kept)."""
-        self.poll(now_ns)
+        self.poll(now_ns - self._grace_ns)
         self._pending.append(_Pending(None, now_ns, error))
         self._release(now_ns)
 
@@ -252,7 +262,10 @@ class InputSession:
         """Release the joint states that have waited ``sync_timeout`` by ``now_ns``."""
         pending = self._pending
         while pending and now_ns - pending[0].arrival >= self._sync_ns:
-            self._measure(pending.popleft())
+            head = pending.popleft()
+            if head.joints is not None:
+                self.timed_out += 1
+            self._measure(head)
         self._release(now_ns)
 
     def finish(self) -> None:

@@ -68,6 +68,19 @@ def _doubles(buf: bytes | memoryview, pos: int) -> tuple[np.ndarray, int]:
     return np.frombuffer(buf, dtype='<f8', count=count, offset=pos), end
 
 
+def stamp_of(buf: bytes | memoryview) -> int:
+    """The header stamp of a message that starts with a std_msgs/Header [ns]."""
+    _check(buf)
+    sec, nanosec = _STAMP.unpack_from(buf, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def decode_triple(buf: bytes | memoryview) -> np.ndarray:
+    """x, y, z of a ``PointStamped`` or ``Vector3Stamped`` (the last three float64)."""
+    _check(buf)
+    return np.frombuffer(buf, dtype='<f8', count=3, offset=len(buf) - 24).copy()
+
+
 class JointStateDecoder:
     """Decode ``sensor_msgs/msg/JointState``; the name list is cached while it repeats."""
 

@@ -1,44 +1,38 @@
-"""The ``stability.csv`` table: one row per joint-state sample (SPEC.md column names first)."""
+"""The ``stability.csv`` table: one row per joint-state sample.
+
+The columns of :data:`~stability_monitor.quantities.QUANTITIES`, in order (SPEC.md's first).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ..core.criteria import FAILED, MARGIN_POINTS, Criteria
-
-SPEC_COLUMNS = (
-    'com_x', 'com_y', 'com_z', 'gcom_x', 'gcom_y', 'cop_x', 'cop_y', 'zmp_x', 'zmp_y',
-    'fri_x', 'fri_y', 'zram_x', 'zram_y', 'cp_x', 'cp_y', 'hg_x', 'hg_y', 'hg_z',
-    'hgdot_x', 'hgdot_y', 'hgdot_z', 'hgdot_meas_x', 'hgdot_meas_y', 'hgdot_meas_z',
-    *(f'{p}_margin' for p in MARGIN_POINTS),
-)
-EXTRA_COLUMNS = (
-    'zram_model_x', 'zram_model_y', 'step_x', 'step_y', 'step_z', 'com_shift_x',
-    'com_shift_y', 'com_shift_z', 'com_shift_residual', 'com_acc_x', 'com_acc_y', 'com_acc_z',
-    'com_acc_residual', 'level',
-)
+from ..core.criteria import Criteria
+from ..quantities import QUANTITIES, Quantity, values
 
 
-def levels(criteria: Criteria) -> np.ndarray:
-    """Diagnostic level per row: 2 (ERROR) failed, 1 (WARN) anything flagged, else 0."""
-    warned = ((criteria.flags & ~FAILED) != 0) | (criteria.wrench_state != 0).any(axis=1)
-    return np.where((criteria.flags & FAILED) != 0, 2, np.where(warned, 1, 0))
-
+def csv_columns(contacts: Sequence[str], quantities: Sequence[Quantity] = QUANTITIES
+                ) -> tuple[str, ...]:
+    """Every column of the table, ``t`` and ``contacts`` first."""
+    return ('t', 'contacts', *(c for q in quantities for c in q.columns(contacts)))
 
 class ResultTable:
     """Collect results into a float matrix and write them as CSV.
 
     Args:
-        contacts: Contact names, for the per-contact CoP columns.
+        contacts: Contact names, for the per-contact columns.
         capacity: Initial number of rows (grows as needed).
+        quantities: The quantities, in column order.
     """
 
-    def __init__(self, contacts: tuple[str, ...], capacity: int = 1024) -> None:
+    def __init__(self, contacts: tuple[str, ...], capacity: int = 1024,
+                 quantities: Sequence[Quantity] = QUANTITIES) -> None:
         self.contacts = contacts
-        self.columns = ('t', 'contacts', *SPEC_COLUMNS, *EXTRA_COLUMNS,
-                        *(f'cop_{c}_{axis}' for c in contacts for axis in 'xy'))
+        self.quantities = tuple(quantities)
+        self.columns = csv_columns(contacts, quantities)
         self._values = np.full((max(capacity, 1), len(self.columns) - 2), np.nan)
         self._stamps: list[int] = []
         self._active: list[str] = []
@@ -74,25 +68,11 @@ class ResultTable:
             grown[:start] = self._values[:start]
             self._values = grown
         rows = self._values[start:start + n]
-        rows[:, 0:3] = criteria.com
-        rows[:, 3:5] = criteria.gcom
-        rows[:, 5:7] = criteria.cop
-        rows[:, 7:9] = criteria.zmp
-        rows[:, 9:11] = criteria.fri
-        rows[:, 11:13] = criteria.zram
-        rows[:, 13:15] = criteria.capture_point
-        rows[:, 15:18] = criteria.hg
-        rows[:, 18:21] = criteria.hgdot
-        rows[:, 21:24] = criteria.hgdot_measured
-        rows[:, 24:30] = criteria.margins
-        rows[:, 30:32] = criteria.zram_model
-        rows[:, 32:35] = criteria.step
-        rows[:, 35:38] = criteria.com_shift
-        rows[:, 38] = criteria.com_shift_residual
-        rows[:, 39:42] = criteria.com_acceleration_change
-        rows[:, 42] = criteria.com_acceleration_residual
-        rows[:, 43] = levels(criteria)
-        rows[:, 44:44 + 2 * len(self.contacts)] = criteria.cop_per_contact.reshape(n, -1)
+        column = 0
+        for quantity in self.quantities:
+            block = values(criteria, quantity)
+            rows[:, column:column + block.shape[1]] = block
+            column += block.shape[1]
         active = ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)
                   for row in criteria.active.tolist()]
         for i in range(n):
@@ -106,14 +86,15 @@ class ResultTable:
 
     def write_csv(self, path: Path) -> None:
         """Write the table; undefined values are empty fields."""
-        level = self.columns.index('level') - 2
+        level = self.columns.index('level') - 2 if 'level' in self.columns else None
         numeric = ','.join(['%.9g'] * (len(self.columns) - 2))
         with path.open('w') as stream:
             stream.write(','.join(self.columns) + '\n')
             lines = []
             for stamp, active, row in zip(self._stamps, self._active, self.values.tolist(),
                                           strict=True):
-                row[level] = int(row[level])
+                if level is not None:
+                    row[level] = int(row[level])
                 lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},{active},'
                              + numeric % tuple(row))
                 if len(lines) == 4096:

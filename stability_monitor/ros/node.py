@@ -20,10 +20,8 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
-    Point,
     PointStamped,
     PolygonStamped,
     Vector3Stamped,
@@ -34,8 +32,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, String
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from ..core import (
     InputSession,
@@ -44,11 +42,13 @@ from ..core import (
     StabilityMonitorError,
 )
 from ..core.criteria import Criteria
-from ..core.monitor import ERROR, OK, WARN, describe
+from ..core.diagnostics import describe
+from ..core.flags import ERROR, OK, WARN
 from ..core.params import NODE_NAME, Params, as_flat, description, params_from_flat, resolve_path
 from ..io.cdr import CdrError, StampedEncoder
 from ..io.decode import InputDecoder
 from ..outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
+from .markers import markers
 from .qos import LATCHED_QOS, SENSOR_QOS, STREAM_QOS
 
 #: rclpy's own parameters, not ours.
@@ -57,12 +57,13 @@ _ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 #: Most joint-state samples whose criteria are computed together when the node is behind.
 MAX_BATCH = 32
 
+#: A waiting joint state is released when the executor is idle past its deadline; when
+#: callbacks run back to back (the node is behind: their messages came long ago), only
+#: after this much more [s].
+BACKLOG_GRACE = 0.05
+
 #: Wall-clock seconds without a joint_states message after which /diagnostics says so.
 INPUT_SILENCE = 1.0
-
-_COLOURS = {'cop': (0.12, 0.47, 0.71), 'zmp': (1.0, 0.5, 0.05), 'fri': (0.84, 0.15, 0.16),
-            'zram': (0.17, 0.63, 0.17), 'capture_point': (0.58, 0.4, 0.74),
-            'gcom': (0.5, 0.5, 0.5)}
 
 
 def _plain(value: Any) -> Any:
@@ -87,9 +88,7 @@ class StabilityMonitorNode(Node):
         for name, value in as_flat(self.params).items():
             descriptor = ParameterDescriptor(description=description(name), read_only=True)
             self.declare_parameter(name, value, descriptor, ignore_override=True)
-        markers_rate = float(self.declare_parameter(
-            'markers_rate', 20.0, ParameterDescriptor(
-                description='rate of ~/markers [Hz] (0: off)', read_only=True)).value)
+        markers_rate = self.params.markers_rate
         self.markers_period_ns = round(1e9 / markers_rate) if markers_rate > 0 else 0
         self.monitor: StabilityMonitor | None = None
         self.session: InputSession | None = None
@@ -106,7 +105,7 @@ class StabilityMonitorNode(Node):
         params = self.params
 
         self._outputs = [(t, self.create_publisher(
-            PointStamped if t.msgtype == POINT else Vector3Stamped, f'~/{t.name}', STREAM_QOS))
+            PointStamped if t.msgtype == POINT else Vector3Stamped, f'~/{t.topic}', STREAM_QOS))
             for t in TRIPLE_TOPICS]
         self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
                                                   STREAM_QOS)
@@ -150,7 +149,7 @@ class StabilityMonitorNode(Node):
                 f'compiled the criteria kernel in {time.monotonic() - started:.1f} s (first '
                 'start after installing; numba caches it for the next starts)')
         self.session = InputSession(self.monitor, self._on_rows, report=self._problem,
-                                    capacity=MAX_BATCH)
+                                    capacity=MAX_BATCH, backlog_grace=BACKLOG_GRACE)
         if params.base.source == 'odometry':
             self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
                                      SENSOR_QOS, raw=True)
@@ -193,40 +192,34 @@ class StabilityMonitorNode(Node):
         if self._status[0] <= level:
             self._set_status((level, f'{category}: {detail}'))
 
-    def _on_odometry(self, raw: bytes) -> None:
+    def _decoded(self, decode: Any, raw: bytes, category: str) -> Any:
+        """``decode(raw)``, or None (counted under ``category``) when it cannot be read."""
         self.activity = True
         if self.session is None:
-            return
+            return None
         try:
-            odometry = self._decoder.odometry(raw)
+            return decode(raw)
         except CdrError as err:
-            self._problem('odometry message dropped', err)
-            return
-        self.session.add_odometry(odometry, time.monotonic_ns())
+            self._problem(category, err)
+            return None
+
+    def _on_odometry(self, raw: bytes) -> None:
+        odometry = self._decoded(self._decoder.odometry, raw, 'odometry message dropped')
+        if odometry is not None:
+            self.session.add_odometry(odometry, time.monotonic_ns())
 
     def _on_wrench(self, contact: str, raw: bytes) -> None:
-        self.activity = True
-        if self.session is None:
-            return
-        try:
-            wrench = self._decoder.wrench(raw)
-        except CdrError as err:
-            self._problem(f'{contact} wrench message dropped', err)
-            return
-        self.session.add_wrench(contact, wrench, time.monotonic_ns())
+        wrench = self._decoded(self._decoder.wrench, raw, f'{contact} wrench message dropped')
+        if wrench is not None:
+            self.session.add_wrench(contact, wrench, time.monotonic_ns())
 
     def _on_joints(self, raw: bytes) -> None:
-        self.activity = True
-        if self.session is None:
-            return
-        self._arrived += 1
-        self._last_arrival = time.monotonic()
-        try:
-            joints = self._decoder.joints(raw)
-        except CdrError as err:
-            self._problem('joint_states message dropped', err)
-            return
-        self.session.add_joint_state(joints, time.monotonic_ns())
+        if self.session is not None:
+            self._arrived += 1
+            self._last_arrival = time.monotonic()
+        joints = self._decoded(self._decoder.joints, raw, 'joint_states message dropped')
+        if joints is not None:
+            self.session.add_joint_state(joints, time.monotonic_ns())
 
     @property
     def pending(self) -> int:
@@ -288,48 +281,8 @@ class StabilityMonitorNode(Node):
                 self._polygon_pub.publish(self._encoder.polygon(stamp, points))
             if self.markers_period_ns and stamp - self._last_markers >= self.markers_period_ns:
                 self._last_markers = stamp
-                self._markers_pub.publish(self._markers(criteria, row, points))
-
-    def _markers(self, criteria: Criteria, row: int, polygon: np.ndarray | None
-                 ) -> MarkerArray:
-        markers = MarkerArray()
-        stamp = self._encoder_stamp(int(criteria.stamp_ns[row]))
-        for k, (name, colour) in enumerate(_COLOURS.items()):
-            marker = Marker()
-            marker.header.frame_id = self.params.world_frame
-            marker.header.stamp = stamp
-            marker.ns = 'stability_points'
-            marker.id = k
-            marker.type = Marker.SPHERE
-            xy = getattr(criteria, name)[row]
-            if not np.isfinite(xy).all():
-                marker.action = Marker.DELETE
-            else:
-                marker.pose.position.x, marker.pose.position.y = float(xy[0]), float(xy[1])
-                marker.pose.position.z = self.params.ground_height
-                marker.pose.orientation.w = 1.0
-                marker.scale.x = marker.scale.y = marker.scale.z = 0.03
-                marker.color = ColorRGBA(r=colour[0], g=colour[1], b=colour[2], a=1.0)
-            markers.markers.append(marker)
-        outline = Marker()
-        outline.header.frame_id = self.params.world_frame
-        outline.header.stamp = stamp
-        outline.ns = 'support_polygon'
-        outline.type = Marker.LINE_STRIP
-        outline.scale.x = 0.005
-        outline.pose.orientation.w = 1.0
-        outline.color = ColorRGBA(r=0.2, g=0.2, b=0.2, a=1.0)
-        if polygon is None:
-            outline.action = Marker.DELETE
-        else:
-            outline.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
-                              for p in [*polygon, polygon[0]]]
-        markers.markers.append(outline)
-        return markers
-
-    @staticmethod
-    def _encoder_stamp(stamp_ns: int) -> Time:
-        return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+                self._markers_pub.publish(markers(criteria, row, points, self.params.world_frame,
+                                                  self.params.ground_height))
 
     def _set_status(self, status: tuple[int, str]) -> None:
         changed = status[0] != self._status[0]
@@ -356,6 +309,8 @@ class StabilityMonitorNode(Node):
             KeyValue(key='samples_measured',
                      value=str(0 if self.session is None else self.session.measured)),
             KeyValue(key='samples_published', value=str(self._published)),
+            KeyValue(key='sync_timeouts',
+                     value=str(0 if self.session is None else self.session.timed_out)),
             *(KeyValue(key=f'problem: {k}', value=str(v))
               for k, v in sorted(self._errors.items(), key=lambda kv: -kv[1])[:10]),
         ]
@@ -368,7 +323,8 @@ def spin(node: StabilityMonitorNode) -> None:
     """Spin with the events executor until the context shuts down, batching when behind.
 
     A ``spin_once`` loop (``EventsExecutor.spin()`` is broken in rclpy 7.1.6). Each joint
-    state is measured on arrival; the criteria of the measured samples are computed and
+    state is measured once the inputs of its cycle have come, or when the executor is
+    idle past its ``sync_timeout``; the criteria of the measured samples are computed and
     published as soon as no input is waiting, so a node that keeps up publishes every
     sample alone, and one that falls behind catches up by computing several together
     (up to :data:`MAX_BATCH`; the results do not depend on the grouping).
@@ -383,7 +339,8 @@ def spin(node: StabilityMonitorNode) -> None:
             node.activity = False
             try:
                 executor.spin_once(timeout_sec=node.wait_time())
-                node.poll()
+                if not node.activity:  # idle: what still waits has waited its time
+                    node.poll()
                 if node.pending and not node.activity:
                     node.flush()
             except (KeyboardInterrupt, ExternalShutdownException):

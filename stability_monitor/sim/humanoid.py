@@ -25,7 +25,14 @@ import pinocchio as pin
 from ..core.errors import ModelError
 from ..core.model import RobotModel
 from ..core.params import Params
-from ..core.physics import cross
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (``np.cross`` costs ~40 us a call in numpy 2.x)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
 
 #: A knees-bent standing posture for the project's humanoid [rad].
 STANDING = {

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -12,6 +14,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from ..core.params import Params
 from ..io import messages
 from ..io.bag import JOINT_STATE, ODOMETRY, STRING, TYPESTORE, WRENCH_STAMPED, absolute
+from ..io.cdr import stamp_of
 from .humanoid import HumanoidSim, SimFrame
 from .scenario import Scenario
 
@@ -85,27 +88,51 @@ def _groups(names: tuple[str, ...], groups: tuple[tuple[str, ...], ...]) -> list
     return out
 
 
-def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
-           rate: float = 1000.0, storage: str = 'mcap', duration: float | None = None,
-           with_velocities: bool = True, robot_description: str | None = None,
-           timing: Timing | None = None) -> Recording:
-    """Simulate ``scenario`` and write its inputs to a new bag at ``path``.
+@dataclass(frozen=True)
+class Sent:
+    """One message the simulated stack publishes.
 
-    Writes ``joint_states``, odometry of ``params.base.frame`` (the simulator's root link),
-    one WrenchStamped per contact and, if given, ``/robot_description``, published as
-    ``timing`` says. Every message is stamped with the simulated time it was sampled at.
+    Attributes:
+        log_time_ns: When it is published (as a recorder would log it) [ns].
+        kind: ``joints``, ``odometry`` or ``wrench``.
+        contact: For a wrench, the contact's name.
+        data: The serialized message.
+        cop: For a wrench, MuJoCo's CoP at its instant [m] (NaN without truth).
+    """
 
-    Returns:
-        The ground truth per joint-state sample.
+    log_time_ns: int
+    kind: str
+    contact: str
+    data: bytes
+    cop: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Tick:
+    """A control cycle's joint state has been published (after its :class:`Sent`).
+
+    Attributes:
+        stamp_ns: Its stamp [ns].
+        time: Scenario time [s].
+        phase: Scenario phase.
+        truth: MuJoCo's ground truth at the instant (empty without truth).
+    """
+
+    stamp_ns: int
+    time: float
+    phase: str
+    truth: dict[str, np.ndarray]
+
+
+def run(sim: HumanoidSim, scenario: Scenario, params: Params, *, rate: float = 1000.0,
+        duration: float | None = None, with_velocities: bool = True,
+        timing: Timing | None = None, truth: bool = True) -> Iterator[Sent | Tick]:
+    """Simulate ``scenario`` and yield what the robot stack publishes, in publishing order.
+
+    The robot is reset, left to settle for 0.5 s, then driven; every message is stamped
+    with the simulated time it was sampled at and published as ``timing`` says.
     """
     timing = timing or Timing()
-    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
-    writer = Writer(path, version=9, storage_plugin=plugin)
-    stamps: list[int] = []
-    phases: list[str] = []
-    truth: dict[str, list[np.ndarray]] = {}
-    wrench_stamps: list[int] = []
-    wrench_cop: list[np.ndarray] = []
     step_ns = round(sim.mj.opt.timestep * 1e9)
     joint_ns = round(1e9 / rate)
     odometry_ns = round(1e9 / (timing.odometry_rate or rate))
@@ -115,63 +142,101 @@ def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
         if period % step_ns:
             raise ValueError(f'{period} ns is not a multiple of the physics step {step_ns} ns')
     latency_ns = round(timing.latency * 1e9)
+    groups = _groups(sim.joint_names, timing.joint_groups)
+    sim.reset()
+    for _ in range(round(0.5 / sim.mj.opt.timestep)):
+        sim.step()
+    start = sim.time
+    total = round((scenario.duration if duration is None else duration) * 1e9)
+    command = scenario(0.0)
+    for elapsed in range(0, total, step_ns):
+        is_joint = elapsed % joint_ns == 0
+        if is_joint:
+            command = scenario(sim.time - start)
+            sim.push_force = command.push
+        stamp = STAMP_OFFSET_NS + elapsed
+        has_odometry = elapsed % odometry_ns == 0
+        has_wrench = elapsed >= offset_ns and (elapsed - offset_ns) % wrench_ns == 0
+        if is_joint or has_odometry or has_wrench:
+            frame: SimFrame = sim.frame(truth=truth and (is_joint or has_wrench))
+            others = stamp + (latency_ns if timing.joints_first and is_joint else 0)
+            if has_wrench:
+                cop = frame.truth.get('cop')
+                for name, (frame_id, force, torque) in frame.wrenches.items():
+                    yield Sent(others, 'wrench', name,
+                               messages.wrench_stamped(stamp, frame_id, force, torque), cop)
+            if has_odometry:
+                linear = frame.base_linear_velocity_in_base
+                angular = frame.base_angular_velocity_in_base
+                if timing.twist_in_world:
+                    x, y, z, w = frame.base_orientation_xyzw
+                    rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
+                    linear, angular = rotation @ linear, rotation @ angular
+                yield Sent(others, 'odometry', '', messages.odometry(
+                    stamp, params.world_frame, params.base.frame, frame.base_position,
+                    frame.base_orientation_xyzw, linear, angular))
+            if is_joint:
+                for k, members in enumerate(groups):
+                    names = tuple(frame.joint_names[i] for i in members)
+                    log = stamp if timing.joints_first else others
+                    yield Sent(log + k * latency_ns, 'joints', '', messages.joint_state(
+                        stamp, names, frame.joint_positions[members],
+                        frame.joint_velocities[members] if with_velocities else None))
+                yield Tick(stamp, elapsed * 1e-9, command.phase, frame.truth)
+        sim.step(command.targets)
+
+
+def connections(writer: Writer, params: Params) -> dict[str, Any]:
+    """The bag connections of the inputs, by :attr:`Sent.kind` (wrenches by contact)."""
+    return {
+        'joints': writer.add_connection(absolute(params.joint_states_topic), JOINT_STATE,
+                                        typestore=TYPESTORE),
+        'odometry': writer.add_connection(absolute(params.base.odometry_topic), ODOMETRY,
+                                          typestore=TYPESTORE),
+        **{c.name: writer.add_connection(absolute(c.wrench_topic), WRENCH_STAMPED,
+                                         typestore=TYPESTORE) for c in params.contacts}}
+
+
+def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,
+           rate: float = 1000.0, storage: str = 'mcap', duration: float | None = None,
+           with_velocities: bool = True, robot_description: str | None = None,
+           timing: Timing | None = None) -> Recording:
+    """Simulate ``scenario`` and write its inputs to a new bag at ``path``.
+
+    Writes ``joint_states``, odometry of ``params.base.frame`` (the simulator's root link),
+    one WrenchStamped per contact and, if given, ``/robot_description``, published as
+    ``timing`` says (:func:`run`).
+
+    Returns:
+        The ground truth per joint-state sample.
+    """
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    writer = Writer(path, version=9, storage_plugin=plugin)
+    stamps: list[int] = []
+    phases: list[str] = []
+    truth: dict[str, list[np.ndarray]] = {}
+    wrench_stamps: list[int] = []
+    wrench_cop: list[np.ndarray] = []
     with writer:
-        joints = writer.add_connection(absolute(params.joint_states_topic), JOINT_STATE,
-                                       typestore=TYPESTORE)
-        odom = writer.add_connection(absolute(params.base.odometry_topic), ODOMETRY,
-                                     typestore=TYPESTORE)
-        wrench = {c.name: writer.add_connection(absolute(c.wrench_topic), WRENCH_STAMPED,
-                                                typestore=TYPESTORE) for c in params.contacts}
+        conns = connections(writer, params)
         if robot_description is not None:
             description = writer.add_connection('/robot_description', STRING,
                                                 typestore=TYPESTORE)
             writer.write(description, STAMP_OFFSET_NS, messages.string(robot_description))
-        groups = _groups(sim.joint_names, timing.joint_groups)
-        sim.reset()
-        for _ in range(round(0.5 / sim.mj.opt.timestep)):
-            sim.step()
-        start = sim.time
-        total = round((scenario.duration if duration is None else duration) * 1e9)
-        command = scenario(0.0)
-        for elapsed in range(0, total, step_ns):
-            is_joint = elapsed % joint_ns == 0
-            if is_joint:
-                command = scenario(sim.time - start)
-                sim.push_force = command.push
-            stamp = STAMP_OFFSET_NS + elapsed
-            has_odometry = elapsed % odometry_ns == 0
-            has_wrench = elapsed >= offset_ns and (elapsed - offset_ns) % wrench_ns == 0
-            if is_joint or has_odometry or has_wrench:
-                frame: SimFrame = sim.frame(truth=is_joint or has_wrench)
-                others = stamp + (latency_ns if timing.joints_first and is_joint else 0)
-                if has_wrench:
+        for item in run(sim, scenario, params, rate=rate, duration=duration,
+                        with_velocities=with_velocities, timing=timing):
+            if isinstance(item, Tick):
+                stamps.append(item.stamp_ns)
+                phases.append(item.phase)
+                for key, value in item.truth.items():
+                    truth.setdefault(key, []).append(value)
+                continue
+            writer.write(conns[item.contact or item.kind], item.log_time_ns, item.data)
+            if item.kind == 'wrench' and item.cop is not None:
+                stamp = stamp_of(item.data)
+                if not wrench_stamps or wrench_stamps[-1] != stamp:  # one per instant
                     wrench_stamps.append(stamp)
-                    wrench_cop.append(frame.truth['cop'])
-                    for name, (frame_id, force, torque) in frame.wrenches.items():
-                        writer.write(wrench[name], others,
-                                     messages.wrench_stamped(stamp, frame_id, force, torque))
-                if has_odometry:
-                    linear = frame.base_linear_velocity_in_base
-                    angular = frame.base_angular_velocity_in_base
-                    if timing.twist_in_world:
-                        x, y, z, w = frame.base_orientation_xyzw
-                        rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
-                        linear, angular = rotation @ linear, rotation @ angular
-                    writer.write(odom, others, messages.odometry(
-                        stamp, params.world_frame, params.base.frame, frame.base_position,
-                        frame.base_orientation_xyzw, linear, angular))
-                if is_joint:
-                    for k, members in enumerate(groups):
-                        names = tuple(frame.joint_names[i] for i in members)
-                        log = stamp if timing.joints_first else others
-                        writer.write(joints, log + k * latency_ns, messages.joint_state(
-                            stamp, names, frame.joint_positions[members],
-                            frame.joint_velocities[members] if with_velocities else None))
-                    stamps.append(stamp)
-                    phases.append(command.phase)
-                    for key, value in frame.truth.items():
-                        truth.setdefault(key, []).append(value)
-            sim.step(command.targets)
+                    wrench_cop.append(item.cop)
     return Recording(np.asarray(stamps, dtype=np.int64), phases,
                      {k: np.asarray(v) for k, v in truth.items()},
                      np.asarray(wrench_stamps, dtype=np.int64), np.asarray(wrench_cop))

@@ -48,7 +48,7 @@ class Command:
 class Scenario:
     """A named motion script.
 
-    ``full`` (12 s): stand, sway (front/back and side to side), shift onto the left foot,
+    ``full`` (8 s): stand, sway (front/back and side to side), shift onto the left foot,
     lift the right foot, hold single support, lean forward on the stance ankle until the
     foot tips over its toe. ``push``: stand, then a 0.15 s lateral push on the torso.
     The others are the first phases of ``full`` alone.

@@ -1,51 +1,105 @@
-"""The stability points and recovery strategies for one instant, with their derivations.
+"""The compiled kernels called on plain arrays, for the tests.
 
-These scalar functions are thin wrappers over the compiled row kernels of :mod:`.kernels`
-that the monitor runs, so the tests that exercise them exercise
-production code.
-
-Conventions: world frame, z up, gravity ``(0, 0, -g)``, ground plane ``z = h``. A wrench is
-a force ``f`` [N] and a moment ``tau`` [N m] about a stated point. ``G`` is the CoM.
-
-Derivations (every one is checked against an independent computation in ``test/``):
-
-*Point of a wrench on the ground* (CoP, ZMP, FRI). A wrench ``(f, tau_c)`` about a point
-``c`` is the force ``f`` acting at a ground point ``p`` (``p_z = h``) plus a moment normal to
-the ground iff the tangential part of ``tau_c - (p - c) x f`` vanishes. The x and y rows of
-``(p - c) x f = (dy f_z - dz f_y, dz f_x - dx f_z, .)`` with ``d = p - c``, ``dz = h - c_z``
-give ``p_x = c_x + (dz f_x - tau_y) / f_z`` and ``p_y = c_y + (dz f_y + tau_x) / f_z``.
-
-*Model ZMP*. Newton-Euler of the whole robot: ground reaction ``R = m (a - g_vec)`` with
-``g_vec = (0, 0, -g)``, and its moment about ``G`` is ``Hdot_G``. Its ground point is the
-ZMP: with ``c = G`` the formula above becomes
-``ZMP_x = G_x - (G_z - h) a_x / (a_z + g) - Hdot_y / (m (a_z + g))`` and
-``ZMP_y = G_y - (G_z - h) a_y / (a_z + g) + Hdot_x / (m (a_z + g))`` (PHYSICS.md's signs).
-
-*ZRAM point*. The line through ``G`` along ``R`` meets the ground at
-``A = G - ((G_z - h) / R_z) R``: the ground point of the wrench ``(R, 0)`` about ``G``.
+The monitor runs :mod:`stability_monitor.core.kernels` on whole batches; these adapters
+call the same compiled functions on one point, one polygon or one wrench (the
+derivations are in the kernels' docstrings).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import kernels
-from .geometry import close_polygon
+from stability_monitor.core import kernels
 
-Z_AXIS = np.array([0.0, 0.0, 1.0])
 _ZERO3 = np.zeros(3)
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors (``np.cross`` costs ~40 us a call in numpy 2.x)."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull of planar points, counter-clockwise, without collinear vertices.
+
+    Andrew's monotone chain (:func:`.kernels.convex_hull_into`): for a handful of sole
+    vertices far cheaper than a Qhull call, and exact for degenerate input (segments,
+    points).
+
+    Args:
+        points: Points [m], shape (N, 2).
+
+    Returns:
+        Hull vertices [m], shape (H, 2), counter-clockwise, starting at the lowest-x point.
+    """
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+    out = np.empty_like(points)
+    return out[:kernels.convex_hull_into(points, len(points), out)].copy()
+
+
+def close_polygon(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One polygon as a batch of one for :func:`signed_margins_batch`: closed and counted."""
+    polygon = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    closed = np.vstack([polygon, polygon[:1]]) if len(polygon) else np.full((1, 2), np.nan)
+    return closed[None], np.array([len(polygon)])
+
+
+def signed_margins(points: np.ndarray, polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of points to one convex polygon (:func:`signed_margins_batch`).
+
+    Args:
+        points: Query points [m], shape (K, 2); NaN rows give NaN results.
+        polygon: Convex polygon [m], shape (H, 2), counter-clockwise (as from
+            :func:`convex_hull`). With fewer than 3 vertices every point is outside.
+
+    Returns:
+        ``(margin, to_boundary)``: margin [m], shape (K,), positive inside, negative outside;
+        to_boundary [m], shape (K, 2), from each point to its nearest boundary point.
+    """
+    closed, counts = close_polygon(polygon)
+    margin, to_boundary = signed_margins_batch(
+        np.asarray(points, dtype=float).reshape(1, -1, 2), closed, counts)
+    return margin[0], to_boundary[0]
+
+
+def signed_margins_batch(points: np.ndarray, polygon: np.ndarray, counts: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Signed margins of ``K`` points per row against each row's polygon.
+
+    For each point, the nearest point of every edge (the projection clamped to the edge);
+    the smallest of those distances is the margin, positive when the point is on the inner
+    side of every edge (:func:`.kernels.signed_margin`).
+
+    Args:
+        points: (n, K, 2) [m]; NaN points give NaN.
+        polygon: (n, H + 1, 2) padded, closed polygons (see :class:`Criteria`).
+        counts: (n,) vertex counts; rows with fewer than 3 vertices count every point as
+            outside, rows with none give NaN.
+
+    Returns:
+        ``(margin (n, K), to_boundary (n, K, 2))``: positive inside; vector from the point
+        to its nearest boundary point.
+    """
+    points = np.ascontiguousarray(points, dtype=float)
+    n, k = points.shape[:2]
+    margin = np.empty((n, k))
+    to_boundary = np.empty((n, k, 2))
+    kernels.signed_margins_rows(points, np.ascontiguousarray(polygon, dtype=float),
+                                np.ascontiguousarray(counts, dtype=np.int64), margin,
+                                to_boundary)
+    return margin, to_boundary
+
+
+def most_violated_edge(point: np.ndarray, polygon: np.ndarray) -> int:
+    """The edge ``j`` (vertices ``j``, ``j + 1``) the point lies furthest beyond.
+
+    Args:
+        point: (2,) [m].
+        polygon: (H >= 3, 2) counter-clockwise polygon [m].
+    """
+    closed, counts = close_polygon(polygon)
+    return int(kernels.most_violated_edge(float(point[0]), float(point[1]), closed[0],
+                                          int(counts[0])))
 
 
 def ground_point_of_wrench(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
                            ground_height: float) -> np.ndarray:
-    """Ground point where a wrench's moment has no tangential component (derivation above).
+    """Ground point where a wrench's moment has no tangential component.
 
     Args:
         force: Force in world axes [N], shape (3,).
