@@ -31,7 +31,7 @@ from .core.errors import ConfigError
 from .io.bag import InputBag, McapWriter
 from .io.cdr import StampedEncoder
 from .io.table import ResultTable
-from .outputs import POLYGON, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
+from .outputs import POLYGON, POLYGON_TOPIC, polygon_points, stream_values, streams
 
 NODE_NAMESPACE = '/stability_monitor'
 
@@ -84,19 +84,17 @@ def write_outputs(writer: McapWriter, criteria: Criteria, log_times: list[int],
                   params: Params) -> None:
     """Write every defined output of a batch, topic by topic, into the output bag."""
     encoder = StampedEncoder(params.world_frame)
-    h = params.ground_height
     stamps = criteria.stamp_ns.tolist()
     times = np.asarray(log_times, dtype=np.int64)
-    every = triple_values(criteria, h)
-    for k, topic in enumerate(TRIPLE_TOPICS):
-        values = every[:, k]
+    for stream in streams([c.name for c in params.contacts]):
+        values = stream_values(criteria, stream)
         defined = np.isfinite(values).all(axis=1)
-        data = encoder.triples(criteria.stamp_ns[defined], values[defined])
-        writer.write_many(f'{NODE_NAMESPACE}/{topic.topic}', topic.msgtype,
+        data = encoder.many(criteria.stamp_ns[defined], values[defined])
+        writer.write_many(f'{NODE_NAMESPACE}/{stream.topic}', stream.msgtype,
                           times[defined].tolist(), data)
     name = f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'
     for i, (stamp, log_time) in enumerate(zip(stamps, log_times, strict=True)):
-        points = polygon_points(criteria, i, h)
+        points = polygon_points(criteria, i)
         if points is not None:
             writer.write(name, POLYGON, log_time, encoder.polygon(stamp, points))
 

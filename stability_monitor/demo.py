@@ -36,10 +36,12 @@ from .sim.scenario import Scenario
 SENSORS = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'}
 #: The view's margins: every ground point's (topic, label).
 VIEW_POINTS = tuple((p.topic, p.label) for p in POINTS)
-#: The view's recovery suggestions: (topic, label, scale, unit shown).
-RECOVERY = tuple((q.topic, q.label, 1000.0 if q.unit == 'm' else 1.0,
-                  'mm' if q.unit == 'm' else q.unit.replace('^2', '²'))
-                 for q in (by_name(n) for n in ('step', 'com_shift', 'com_acceleration')))
+#: The view's vectors: recovery suggestions and disturbances (topic, label, scale, unit).
+RECOVERY = (*((q.topic, q.label, 1000.0 if q.unit == 'm' else 1.0,
+               'mm' if q.unit == 'm' else q.unit.replace('^2', '²'))
+              for q in (by_name(n) for n in ('step', 'com_shift', 'com_acceleration'))),
+            ('external_wrench', 'external force (push)', 1.0, 'N'),
+            ('fri/unbalanced_moment', 'FRI unbalanced moment', 1.0, 'N m'))
 
 
 @dataclass
@@ -81,7 +83,8 @@ def _view(state: LiveState, scenario: str) -> Any:
         filled = int(min(abs(value) / 0.15, 1.0) * width)
         bar = Text(('█' * filled).ljust(width), style='green' if value >= 0 else 'bold red')
         margins.add_row(label, _mm(value), bar, _mm(state.worst.get(key)))
-    recovery = Table(title='recovery suggestions (ZRAM paper §V)', expand=True)
+    recovery = Table(title='recovery suggestions (ZRAM paper §V) and disturbances',
+                     expand=True)
     recovery.add_column('strategy')
     recovery.add_column('x', justify='right')
     recovery.add_column('y', justify='right')
@@ -138,8 +141,10 @@ class _Monitoring:
                 lambda raw, k=key: self._margin(k, raw), STREAM_QOS, raw=True)
         for key, *_ in RECOVERY:
             self.node.create_subscription(
-                Vector3Stamped, f'{NODE_NAMESPACE}/{key}',
-                lambda raw, k=key: self.state.recovery.__setitem__(k, decode_triple(raw)),
+                WrenchStamped if key == 'external_wrench' else Vector3Stamped,
+                f'{NODE_NAMESPACE}/{key}',
+                lambda raw, k=key: self.state.recovery.__setitem__(k, decode_triple(
+                    raw, 6 if k == 'external_wrench' else 3)[:3]),
                 STREAM_QOS, raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 10)
         self.spinner = BackgroundSpinner(self.node)

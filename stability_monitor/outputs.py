@@ -1,15 +1,17 @@
 """The output topics and what each carries, for the node and for ``analyze``'s bag.
 
-Derived from :data:`~stability_monitor.quantities.QUANTITIES`: :func:`triple_values` maps
-:class:`~stability_monitor.core.criteria.Criteria` (a batch of instants) to every triple
-topic's values at once, so the live node (small batches) and the offline bag (large
-batches) publish the same numbers. Names are relative to the node's private namespace
-(``~/com`` is ``com`` here).
+Derived from :data:`~stability_monitor.quantities.QUANTITIES`: :func:`streams` lists
+every topic (one per contact for a per-contact quantity) and :func:`stream_values` maps
+:class:`~stability_monitor.core.criteria.Criteria` (a batch of instants) to a topic's
+values at once, so the live node (small batches) and the offline bag (large batches)
+publish the same numbers. Names are relative to the node's private namespace (``~/com``
+is ``com`` here).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,44 +24,74 @@ from .quantities import (
     POLYGON_TOPIC,
     QUANTITIES,
     VECTOR,
+    WRENCH,
     Quantity,
     margin_vectors,
-    topics,
     values,
 )
 
-__all__ = ['POINT', 'POLYGON', 'POLYGON_TOPIC', 'TRIPLE_TOPICS', 'VECTOR', 'polygon_points',
-           'triple_values']
-
-#: Triple topics, in the order of the second axis of :func:`triple_values`.
-TRIPLE_TOPICS: tuple[Quantity, ...] = topics()
+__all__ = ['POINT', 'POLYGON', 'POLYGON_TOPIC', 'VECTOR', 'WRENCH', 'Stream',
+           'polygon_points', 'stream_values', 'streams']
 
 
-def triple_values(criteria: Criteria, ground_height: float,
-                  quantities: Sequence[Quantity] = QUANTITIES) -> np.ndarray:
-    """Every triple topic's values: (n, topics, 3).
+@dataclass(frozen=True)
+class Stream:
+    """One output topic.
 
-    A row holding NaN is undefined at that instant and is not published. Ground points lie
-    on the ground (z = ``ground_height``); margins carry the vector to the nearest boundary
-    point in x, y and the signed distance in z.
+    Attributes:
+        topic: Name relative to the node's namespace.
+        quantity: What it carries.
+        contact: For a per-contact quantity, the contact's index (else -1).
     """
-    published = topics(quantities)
-    out = np.empty((len(criteria), len(published), 3))
-    for k, quantity in enumerate(published):
-        if quantity.kind == MARGIN:
-            out[:, k, :2] = margin_vectors(criteria, quantity)
-            out[:, k, 2] = values(criteria, quantity)[:, 0]
-        elif quantity.kind == GROUND:
-            out[:, k, :2] = values(criteria, quantity)
-            out[:, k, 2] = ground_height
+
+    topic: str
+    quantity: Quantity
+    contact: int = -1
+
+    @property
+    def msgtype(self) -> str:
+        """Its message type."""
+        return self.quantity.msgtype
+
+
+def streams(contacts: Sequence[str], quantities: Sequence[Quantity] = QUANTITIES
+            ) -> tuple[Stream, ...]:
+    """Every published topic but the support polygon, in registry order."""
+    out: list[Stream] = []
+    for quantity in quantities:
+        if not quantity.topic:
+            continue
+        if quantity.per_contact:
+            out += [Stream(f'{name}/{quantity.topic}', quantity, k)
+                    for k, name in enumerate(contacts)]
         else:
-            out[:, k] = values(criteria, quantity)
-    return out
+            out.append(Stream(quantity.topic, quantity))
+    return tuple(out)
 
 
-def polygon_points(criteria: Criteria, i: int, ground_height: float) -> np.ndarray | None:
-    """Support polygon of row ``i`` as (H, 3) points on the ground, or None when empty."""
+def stream_values(criteria: Criteria, stream: Stream) -> np.ndarray:
+    """A topic's values for every row: (n, 3), or (n, 6) for a wrench.
+
+    A row holding NaN is undefined at that instant and is not published. Ground points
+    lie on their plane (z: the support plane, or a contact's sole plane); margins carry
+    the vector to the nearest boundary point in x, y and the signed distance in z.
+    """
+    quantity = stream.quantity
+    data = values(criteria, quantity)
+    if stream.contact >= 0:
+        data = data[:, stream.contact]
+    if quantity.kind == MARGIN:
+        return np.column_stack([margin_vectors(criteria, quantity), data[:, 0]])
+    if quantity.kind == GROUND:
+        z = np.asarray(getattr(criteria, quantity.z_attribute))
+        return np.column_stack([data, z[:, stream.contact] if stream.contact >= 0 else z])
+    return data
+
+
+def polygon_points(criteria: Criteria, i: int) -> np.ndarray | None:
+    """Support polygon of row ``i`` as (H, 3) points on its plane, or None when empty."""
     count = int(criteria.polygon_count[i])
     if count == 0:
         return None
-    return np.column_stack([criteria.polygon[i, :count], np.full(count, ground_height)])
+    return np.column_stack([criteria.polygon[i, :count],
+                            np.full(count, criteria.ground_z[i])])

@@ -33,20 +33,46 @@ def _unstable_spans(t: np.ndarray, unstable: np.ndarray) -> list[tuple[float, fl
     return spans
 
 
+def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) -> None:
+    """External force magnitude (a push is a spike) and each contact's friction margin."""
+    force = np.linalg.norm(np.column_stack([table.column(f'ext_force_{a}') for a in 'xyz']),
+                           axis=1)
+    axis.plot(t, force, color='#8c564b', linewidth=1.0, label='|external force| [N]')
+    axis.set_ylabel('external force [N]')
+    axis.set_xlabel('time [s]')
+    axis.set_title('Estimated external force (pushes: m (a_G - g) - sum of the measured '
+                   'contact forces) and friction margins')
+    axis.grid(alpha=0.3)
+    friction = axis.twinx()
+    styles = iter(('-', '--', ':', '-.'))
+    for contact in table.contacts:
+        margin = table.column(f'friction_{contact}_margin')
+        if np.isfinite(margin).any():
+            friction.plot(t, margin, next(styles, '-'), color='#17becf', linewidth=0.9,
+                          label=f'{contact} friction margin')
+    friction.axhline(0.0, color='#17becf', linewidth=0.6)
+    friction.set_ylabel('friction margin mu - |f_t| / f_n')
+    lines = axis.get_legend_handles_labels()[0] + friction.get_legend_handles_labels()[0]
+    labels = axis.get_legend_handles_labels()[1] + friction.get_legend_handles_labels()[1]
+    axis.legend(lines, labels, loc='upper left', fontsize=8)
+
+
 def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
     """Draw the three-panel figure into ``path`` (PNG).
 
-    Top left: the support polygons seen from above with each point's trajectory. Right:
-    signed margins over time (positive inside), spans where the ZRAM or FRI point is outside
-    the polygon shaded. Bottom left: Hdot_G from the model and from the wrenches.
+    Left: the support polygons seen from above with each point's trajectory. Right, top
+    to bottom: signed margins over time (positive inside), spans where the ZRAM or FRI
+    point is outside the polygon shaded; Hdot_G from the model and from the wrenches; the
+    estimated external force and each contact's friction margin.
     """
     stamps = table.stamps_ns
     t = (stamps - stamps[0]) * 1e-9
-    fig = plt.figure(figsize=(15, 8.5), layout='constrained')
-    grid = fig.add_gridspec(2, 2, width_ratios=[1.0, 1.35])
+    fig = plt.figure(figsize=(15, 11), layout='constrained')
+    grid = fig.add_gridspec(3, 2, width_ratios=[1.0, 1.35])
     top = fig.add_subplot(grid[:, 0])
     margins = fig.add_subplot(grid[0, 1])
     rate = fig.add_subplot(grid[1, 1], sharex=margins)
+    external = fig.add_subplot(grid[2, 1], sharex=margins)
 
     for _, polygon in table.polygons:
         top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',
@@ -111,11 +137,12 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
         low, high = np.percentile(both, [0.5, 99.5])
         pad = 0.25 * (high - low) + 1e-3
         rate.set_ylim(low - pad, high + pad)
-    rate.set_xlabel('time [s]')
     rate.set_ylabel('Hdot_G [N m]')
     rate.set_title('Rate of change of centroidal angular momentum (0.5-99.5 % range shown)')
     rate.legend(loc='best', fontsize=8, ncol=2)
     rate.grid(alpha=0.3)
+
+    _external_and_friction(external, table, t)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)

@@ -85,18 +85,6 @@ def signed_margins_batch(points: np.ndarray, polygon: np.ndarray, counts: np.nda
     return margin, to_boundary
 
 
-def most_violated_edge(point: np.ndarray, polygon: np.ndarray) -> int:
-    """The edge ``j`` (vertices ``j``, ``j + 1``) the point lies furthest beyond.
-
-    Args:
-        point: (2,) [m].
-        polygon: (H >= 3, 2) counter-clockwise polygon [m].
-    """
-    closed, counts = close_polygon(polygon)
-    return int(kernels.most_violated_edge(float(point[0]), float(point[1]), closed[0],
-                                          int(counts[0])))
-
-
 def ground_point_of_wrench(force: np.ndarray, moment: np.ndarray, about: np.ndarray,
                            ground_height: float) -> np.ndarray:
     """Ground point where a wrench's moment has no tangential component.
@@ -137,39 +125,28 @@ def solve_cross(b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, float]:
     return x, float(residual)
 
 
-def step_to_capture(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.ndarray,
-                    support_force: np.ndarray, other_moment_about_com: np.ndarray,
-                    ground_height: float) -> np.ndarray:
-    """Strategy 1: edge shift ``d (k × e)`` that brings the ZRAM point into the polygon.
+def paper_edge_shift(zram_xy: np.ndarray, polygon: np.ndarray, com_in_world: np.ndarray,
+                     support_force: np.ndarray, sigma: np.ndarray,
+                     ground_height: float) -> np.ndarray:
+    """The ZRAM paper's strategy 1 (Eq. 10), in numpy: a reference for the step.
 
-    The edge ``JK`` of the polygon that the ZRAM point ``A`` lies furthest beyond is moved
-    to ``J' = J + d (k × e)``, ``e = JK / |JK|``, ``k`` the ground normal. Asking that the
-    moment about ``G`` of ``R`` acting on the shifted edge line plus the other moments
-    ``sigma`` have no component along ``e`` (ZRAM paper Eq. 10):
-    ``e·(GJ' × R + sigma) = 0``, so ``d = -e·(GJ × R + sigma) / e·((k × e) × R)``.
-
-    Args:
-        zram_xy: ZRAM point on the ground [m], shape (2,).
-        polygon: Support polygon [m], shape (H >= 3, 2), counter-clockwise.
-        com_in_world: CoM [m], shape (3,).
-        support_force: Ground reaction ``R`` of the support contacts [N], shape (3,).
-        other_moment_about_com: ``sigma``: every other moment about ``G`` [N m] (non-support
-            contacts, and the normal moment of the ground), shape (3,).
-        ground_height: Ground height [m].
-
-    Returns:
-        The shift vector in the world [m], shape (3,): zero when the ZRAM point is inside.
+    The edge ``JK`` the ZRAM point lies furthest beyond is moved to ``J' = J + d (k x e)``
+    with ``d = -e . (GJ x R + sigma) / e . ((k x e) x R)``, ``e = JK / |JK|``.
     """
-    closed, counts = close_polygon(polygon)
-    vertices, count = np.ascontiguousarray(closed[0]), int(counts[0])
-    zx, zy = (float(x) for x in zram_xy)
-    margin, _, _ = kernels.signed_margin(zx, zy, vertices, count)
-    step = np.empty(3)
-    com, force, sigma = (np.ascontiguousarray(x, dtype=float) for x in (
-        com_in_world, support_force, other_moment_about_com))
-    kernels.step_to_capture(zx, zy, margin, vertices, count, com, force, sigma,
-                            float(ground_height), step)
-    return step
+    count = len(polygon)
+    outward = []
+    for j in range(count):
+        start, end = polygon[j], polygon[(j + 1) % count]
+        edge = end - start
+        rel = zram_xy - start
+        outward.append(-(edge[0] * rel[1] - edge[1] * rel[0]) / np.linalg.norm(edge))
+    j = int(np.argmax(outward))
+    e2 = polygon[(j + 1) % count] - polygon[j]
+    e = np.array([*e2, 0.0]) / np.linalg.norm(e2)
+    normal = np.cross([0.0, 0.0, 1.0], e)
+    gj = np.array([*polygon[j], ground_height]) - com_in_world
+    d = -(e @ (np.cross(gj, support_force) + sigma)) / (e @ np.cross(normal, support_force))
+    return d * normal
 
 
 def com_shift(total_force: np.ndarray, hgdot: np.ndarray) -> tuple[np.ndarray, float]:

@@ -41,6 +41,10 @@ class StabilityResult:
         hgdot: ``Hdot_G`` from the model [N m], (3,).
         hgdot_measured: ``Hdot_G`` from every measured wrench (ZRAM paper Eq. 5), (3,).
         ground_reaction_measured: Sum of the support contacts' forces ``R`` [N], (3,).
+        ground_height: Height of the support plane the points lie on [m].
+        external_wrench: Estimated external force [N] and torque about the CoM [N m], (6,).
+        fri_moment: The FRI's unbalanced moment [N m], (3,).
+        friction: Per contact: tangential over normal force (x, y), friction margin.
         support_polygon: Convex hull of the active support soles, (H, 2), CCW.
         margins: Per point of :data:`GROUND_POINTS`, signed distance to the polygon
             boundary [m] (positive inside).
@@ -68,6 +72,10 @@ class StabilityResult:
     hgdot: np.ndarray
     hgdot_measured: np.ndarray
     ground_reaction_measured: np.ndarray
+    ground_height: float
+    external_wrench: np.ndarray
+    fri_moment: np.ndarray
+    friction: dict[str, np.ndarray]
     support_polygon: np.ndarray
     margins: dict[str, float]
     margin_vectors: dict[str, np.ndarray]
@@ -101,6 +109,9 @@ def result(monitor: StabilityMonitor, criteria: Criteria, i: int) -> StabilityRe
         hg=criteria.hg[i], hgdot=criteria.hgdot[i],
         hgdot_measured=criteria.hgdot_measured[i],
         ground_reaction_measured=criteria.ground_reaction_measured[i],
+        ground_height=float(criteria.ground_z[i]),
+        external_wrench=criteria.external_wrench[i], fri_moment=criteria.fri_moment[i],
+        friction={n: criteria.friction[i, k] for k, n in enumerate(monitor.contact_names)},
         support_polygon=criteria.polygon[i, :count],
         margins={p: float(margins[k]) for k, p in enumerate(GROUND_POINTS)},
         margin_vectors={p: criteria.margin_vectors[i, k]

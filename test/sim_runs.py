@@ -56,12 +56,17 @@ class Run:
 def simulate(folder: Path, scenario: str, *, timing: Timing | None = None,
              params: Params | None = None, storage: str = 'mcap',
              duration: float | None = None, timestep: float = 0.0005,
-             push_force: float = 180.0) -> Run:
-    """Record ``scenario`` into ``folder / 'bag'`` and analyse it with ``params``."""
+             push_force: float = 180.0, hand_force: float = 0.0,
+             sim_options: dict[str, object] | None = None) -> Run:
+    """Record ``scenario`` into ``folder / 'bag'`` and analyse it with ``params``.
+
+    ``sim_options`` go to :class:`HumanoidSim` (``friction``, ``platform``, ``hand``).
+    """
     params = params or load_params(PARAMS)
     sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames=SENSORS,
-                      timestep=timestep)
-    recording = record(sim, Scenario(scenario, sim.joint_names, push_force=push_force),
+                      timestep=timestep, **(sim_options or {}))  # type: ignore[arg-type]
+    recording = record(sim, Scenario(scenario, sim.joint_names, push_force=push_force,
+                                     hand_force=hand_force),
                        folder / 'bag', params, storage=storage, duration=duration,
                        timing=timing)
     summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_bag=False,

@@ -21,7 +21,7 @@ from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
 from stability_monitor.io import messages
 from stability_monitor.io.bag import JOINT_STATE, ODOMETRY, TYPESTORE, WRENCH_STAMPED, McapWriter
-from stability_monitor.outputs import TRIPLE_TOPICS
+from stability_monitor.outputs import streams
 
 SAMPLES = 400
 
@@ -107,8 +107,9 @@ def test_analyze_writes_csv_bag_and_plot(standing_bag: Path, tmp_path: Path) -> 
             decoded = TYPESTORE.deserialize_cdr(message.data, schema.name)
             assert decoded.header.frame_id == 'world'
             break
-    expected = {f'/stability_monitor/{t.topic}' for t in TRIPLE_TOPICS} - {
-        '/stability_monitor/fri', '/stability_monitor/fri/margin'}
+    expected = {f'/stability_monitor/{s.topic}' for s in streams(('left_foot', 'right_foot'))
+                } - {'/stability_monitor/fri', '/stability_monitor/fri/margin',
+                     '/stability_monitor/fri/unbalanced_moment'}  # double support
     assert expected | {'/stability_monitor/support_polygon'} <= topics
     assert counts['/stability_monitor/cop'] == SAMPLES
     assert summary.plot is not None

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial import ConvexHull
 
-from kernel_calls import convex_hull, most_violated_edge, signed_margins
+from kernel_calls import convex_hull, signed_margins
 
 coords = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False, width=64)
 point_sets = arrays(np.float64, st.tuples(st.integers(3, 12), st.just(2)), elements=coords)
@@ -70,8 +70,6 @@ def test_margin_of_a_square() -> None:
     assert np.allclose(vectors[2], [-2.0, 0.0])
     assert np.allclose(vectors[3], [-1.0, -1.0])
     assert np.isnan(margin[4])
-    assert most_violated_edge(np.array([3.0, 0.2]), polygon) == \
-        int(np.argmin(np.abs(polygon[:, 0] - 1.0) + np.abs(np.roll(polygon, -1, 0)[:, 0] - 1)))
 
 
 def test_degenerate_polygons_count_as_outside() -> None:

@@ -19,9 +19,10 @@ def test_markers_show_every_defined_point_and_the_polygon(monitor: StabilityMoni
     batch.failed(5)
     criteria = monitor.finish(batch)
     criteria.zmp[0] = [0.1, -0.2]  # only the ZMP is defined
+    criteria.ground_z[0] = 0.05
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     polygon = np.column_stack([square, np.full(4, 0.05)])
-    out = markers(criteria, 0, polygon, 'map', 0.05).markers
+    out = markers(criteria, 0, polygon, 'map').markers
     spheres, outline = out[:-1], out[-1]
     assert len(spheres) == len(POINTS)
     for marker, point in zip(spheres, POINTS, strict=True):
@@ -37,4 +38,4 @@ def test_markers_show_every_defined_point_and_the_polygon(monitor: StabilityMoni
     assert len(outline.points) == 5
     assert (outline.points[0].x, outline.points[0].y) == (outline.points[-1].x,
                                                           outline.points[-1].y)
-    assert markers(criteria, 0, None, 'map', 0.0).markers[-1].action == Marker.DELETE
+    assert markers(criteria, 0, None, 'map').markers[-1].action == Marker.DELETE

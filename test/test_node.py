@@ -14,7 +14,7 @@ pytest.importorskip('rclpy')
 pytest.importorskip('mujoco')
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped
+from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped, WrenchStamped
 from mcap.reader import make_reader
 
 from helpers import PARAMS, URDF
@@ -22,7 +22,7 @@ from ros_helpers import Collector, new_domain, node_process, play_process
 from stability_monitor.analyze import NODE_NAMESPACE, analyze
 from stability_monitor.core import load_params
 from stability_monitor.io.bag import TYPESTORE
-from stability_monitor.outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS
+from stability_monitor.outputs import POINT, POLYGON_TOPIC, VECTOR, WRENCH, streams
 from stability_monitor.sim.humanoid import HumanoidSim
 from stability_monitor.sim.record import Timing, record
 from stability_monitor.sim.scenario import Scenario
@@ -30,8 +30,9 @@ from stability_monitor.sim.scenario import Scenario
 pytestmark = [pytest.mark.ros, pytest.mark.sim]
 SECONDS = 10.0
 SHORT_SECONDS = 4.0
-OUTPUTS = {f'{NODE_NAMESPACE}/{t.topic}': PointStamped if t.msgtype == POINT else Vector3Stamped
-           for t in TRIPLE_TOPICS}
+_TYPES = {POINT: PointStamped, VECTOR: Vector3Stamped, WRENCH: WrenchStamped}
+OUTPUTS = {f'{NODE_NAMESPACE}/{s.topic}': _TYPES[s.msgtype]
+           for s in streams(('left_foot', 'right_foot'))}
 OUTPUTS[f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'] = PolygonStamped
 
 
@@ -44,6 +45,11 @@ def _by_stamp(raw_messages: list[bytes], msgtype: str) -> dict[int, object]:
 
 
 def _triple(msg: object) -> np.ndarray:
+    """The numbers of a PointStamped, Vector3Stamped or WrenchStamped."""
+    wrench = getattr(msg, 'wrench', None)
+    if wrench is not None:
+        return np.array([wrench.force.x, wrench.force.y, wrench.force.z, wrench.torque.x,
+                         wrench.torque.y, wrench.torque.z])
     v = getattr(msg, 'point', None) or msg.vector  # type: ignore[attr-defined]
     return np.array([v.x, v.y, v.z])
 

@@ -160,7 +160,9 @@ def test_inverse_dynamics_double_support(robot: RobotModel, monitor: StabilityMo
                 _wrench(robot, q, 'right', (1 - share) * force - extra, (1 - share) * moment,
                         point, 0)]
     result = evaluate(monitor, 0, q, v, a, wrenches, [True, True])
-    expected_cop = ground_cop(force, moment, point)
+    # The soles are not coplanar here: the points lie on the support plane the monitor
+    # chose (at the height of the two feet's CoPs, weighted by their vertical forces).
+    expected_cop = ground_cop(force, moment, point, result.ground_height)
     assert np.allclose(result.cop, expected_cop, atol=1e-9)
     assert np.allclose(result.zmp, expected_cop, atol=1e-9)
     assert np.allclose(result.hgdot_measured, result.hgdot, atol=1e-8)

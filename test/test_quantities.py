@@ -8,15 +8,8 @@ import numpy as np
 from stability_monitor.core import StabilityMonitor
 from stability_monitor.core.criteria import Criteria
 from stability_monitor.io.table import ResultTable, csv_columns
-from stability_monitor.outputs import TRIPLE_TOPICS, triple_values
-from stability_monitor.quantities import (
-    GROUND,
-    POINT,
-    QUANTITIES,
-    VECTOR,
-    Quantity,
-    topics,
-)
+from stability_monitor.outputs import stream_values, streams
+from stability_monitor.quantities import GROUND, POINT, QUANTITIES, VECTOR, WRENCH, Quantity
 
 #: SPEC.md "Offline analysis": the columns every CSV has, in this order.
 SPEC_COLUMNS = (
@@ -31,6 +24,15 @@ SPEC_TOPICS = {
     'angular_momentum_rate/measured': VECTOR, 'recovery/step': VECTOR,
     'recovery/com_shift': VECTOR, 'recovery/com_acceleration': VECTOR,
     **{f'{p}/margin': VECTOR for p in ('cop', 'zmp', 'fri', 'zram', 'gcom', 'capture_point')}}
+#: SPEC.md "More outputs".
+MORE_TOPICS = {
+    'external_wrench': WRENCH, 'fri/unbalanced_moment': VECTOR,
+    **{f'{c}/{t}': m for c in ('left_foot', 'right_foot')
+       for t, m in (('cop', POINT), ('friction', VECTOR))}}
+MORE_COLUMNS = (
+    'ext_force_x', 'ext_force_y', 'ext_force_z', 'ext_torque_x', 'ext_torque_y',
+    'ext_torque_z', 'fri_moment_x', 'fri_moment_y', 'fri_moment_z',
+    'friction_left_foot_margin', 'friction_right_foot_margin')
 
 
 def _criteria(monitor: StabilityMonitor) -> Criteria:
@@ -47,12 +49,14 @@ def _criteria(monitor: StabilityMonitor) -> Criteria:
 
 
 def test_spec_names_come_out_of_the_registry() -> None:
-    columns = csv_columns(('left_foot', 'right_foot'))
+    contacts = ('left_foot', 'right_foot')
+    columns = csv_columns(contacts)
     assert columns[:len(SPEC_COLUMNS)] == SPEC_COLUMNS
-    assert columns[-4:] == ('cop_left_foot_x', 'cop_left_foot_y', 'cop_right_foot_x',
-                            'cop_right_foot_y')
+    assert set(MORE_COLUMNS) <= set(columns)
+    assert {'cop_left_foot_x', 'cop_left_foot_y', 'cop_right_foot_x',
+            'cop_right_foot_y'} <= set(columns)
     assert len(set(columns)) == len(columns)
-    assert {t.topic: t.msgtype for t in TRIPLE_TOPICS} == SPEC_TOPICS
+    assert {s.topic: s.msgtype for s in streams(contacts)} == {**SPEC_TOPICS, **MORE_TOPICS}
     names = [q.name for q in QUANTITIES]
     assert len(set(names)) == len(names)
     assert 'capture_point' in names
@@ -68,13 +72,13 @@ def test_a_new_output_is_one_entry(monitor: StabilityMonitor) -> None:
     criteria = _criteria(monitor)
     contacts = monitor.contact_names
     assert csv_columns(contacts, registry) == (*csv_columns(contacts), 'mup_x', 'mup_y')
-    published = topics(registry)
-    assert published[-1] is extra
+    published = streams(contacts, registry)
+    assert published[:-1] == streams(contacts)
+    assert published[-1].topic == 'made_up_point'
     assert published[-1].msgtype == POINT
-    values = triple_values(criteria, 0.25, registry)
-    assert np.array_equal(values[:, -1, :2], criteria.zram_model)
-    assert np.all(values[:, -1, 2] == 0.25)
-    assert np.array_equal(values[:, :-1], triple_values(criteria, 0.25))
+    values = stream_values(criteria, published[-1])
+    assert np.array_equal(values[:, :2], criteria.zram_model)
+    assert np.array_equal(values[:, 2], criteria.ground_z)
     table = ResultTable(contacts, quantities=registry)
     table.add(criteria, contacts)
     assert np.array_equal(table.column('mup_y'), criteria.zram_model[:, 1])

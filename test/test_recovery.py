@@ -8,7 +8,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import kernel_calls as physics
-from kernel_calls import convex_hull, most_violated_edge, signed_margins
+from kernel_calls import paper_edge_shift, signed_margins
+from stability_monitor.core import StabilityMonitor
+from stability_monitor.core.criteria import Criteria
 
 vec = arrays(np.float64, (3,), elements=st.floats(-50.0, 50.0, width=64))
 
@@ -42,45 +44,56 @@ def test_com_acceleration_change_zeroes_hgdot(com_to_cop: np.ndarray, hgdot: np.
                        atol=1e-6 * (1 + np.abs(hgdot).max() * np.abs(com_to_cop).max()))
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(0.6, 1.0),
-       st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(100.0, 900.0))
-def test_step_puts_the_zram_point_on_the_shifted_edge(gx: float, gy: float, gz: float,
-                                                      rx: float, ry: float, rz: float) -> None:
-    polygon = convex_hull(np.array([[0.15, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.15, -0.1]]))
-    com = np.array([gx, gy, gz])
-    force = np.array([rx * rz, ry * rz, rz])
-    zram = physics.zram_point(com, force, 0.0)
-    margin, _ = signed_margins(zram[None, :], polygon)
-    step = physics.step_to_capture(zram, polygon, com, force, np.zeros(3), 0.0)
-    if margin[0] >= 0.0:
-        assert np.allclose(step, 0.0)
-        return
-    # The shifted polygon (edge JK moved by `step`) has the ZRAM point on its boundary line.
-    j = most_violated_edge(zram, polygon)
-    start = polygon[j] + step[:2]
-    edge = polygon[(j + 1) % len(polygon)] - polygon[j]
-    rel = zram - start
-    assert abs(edge[0] * rel[1] - edge[1] * rel[0]) / np.linalg.norm(edge) < 1e-9
-    # And the shift points away from the polygon (outward).
-    assert step[:2] @ (zram - polygon.mean(axis=0)) > 0.0
-    # With the GRF acting on that line at the ZRAM point, Hdot_G vanishes: GA ∥ R.
-    ga = np.array([*zram, 0.0]) - com
-    assert np.allclose(np.cross(ga, force), 0.0, atol=1e-9 * np.linalg.norm(force))
+def _step_criteria(monitor: StabilityMonitor, com: np.ndarray, force: np.ndarray,
+                   sole: np.ndarray) -> Criteria:
+    """Criteria of one made-up instant: one foot on ``sole`` with the measured ``force``
+    acting through the CoM (so its ZRAM point is where that line meets the ground), the
+    other foot lifted."""
+    batch = monitor.new_batch(1)
+    batch.failed(0)
+    batch.flags[0] = 0
+    batch.active[0] = [True, False]
+    batch.wrench_state[0] = [0, 0]
+    batch.com[0], batch.com_velocity[0], batch.hg[0] = com, 0.0, 0.0
+    batch.dhg[0] = np.nan
+    batch.force[0], batch.torque[0], batch.origin[0] = [force, [0.0] * 3], 0.0, com
+    batch.plane_point[0], batch.plane_normal[0] = 0.0, [0.0, 0.0, 1.0]  # the other lifted
+    batch.sole_xy[0, :len(sole)] = sole
+    batch.sole_count[0] = len(sole)
+    batch.single_sole[0] = True
+    return monitor.finish(batch)
 
 
-@settings(max_examples=200, deadline=None)
-@given(vec, st.floats(-0.3, 0.3), st.floats(-0.3, 0.3))
-def test_step_with_other_moments_zeroes_the_edge_component(sigma: np.ndarray, gx: float,
-                                                           gy: float) -> None:
-    polygon = convex_hull(np.array([[0.15, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.15, -0.1]]))
-    com = np.array([gx + 0.5, gy, 0.8])  # far forward: the ZRAM point is outside
-    force = np.array([0.0, 0.0, 500.0])
-    zram = physics.zram_point(com, force, 0.0)
-    step = physics.step_to_capture(zram, polygon, com, force, sigma, 0.0)
-    j = most_violated_edge(zram, polygon)
-    e = np.array([*(polygon[(j + 1) % 4] - polygon[j]), 0.0])
-    e /= np.linalg.norm(e)
-    j_new = np.array([*polygon[j], 0.0]) + step
-    # Eq. 10 substituted back: e·(GJ' × R + sigma) = 0.
-    assert abs(e @ (np.cross(j_new - com, force) + sigma)) < 1e-8 * (1 + np.abs(sigma).max())
+SOLE = np.array([[0.14, 0.06], [-0.10, 0.06], [-0.10, -0.06], [0.14, -0.06]])
+
+
+def test_moving_the_sole_by_the_step_puts_the_zram_point_on_it(
+        monitor: StabilityMonitor) -> None:
+    """Over a grid of ZRAM points around the sole, corners included: shifting the sole by
+    the published step leaves the ZRAM point on its boundary (margin within 1 mm of 0);
+    inside, the step is zero. Facing an edge, the step is the paper's edge shift."""
+    com = np.array([0.0, 0.0, 0.8])
+    checked = compared = 0
+    for x in np.linspace(-0.4, 0.45, 35):
+        for y in np.linspace(-0.35, 0.35, 29):
+            force = np.array([x, y, -0.8]) * (-600.0 / 0.8)  # from G through (x, y, 0)
+            criteria = _step_criteria(monitor, com, force, SOLE)
+            zram = criteria.zram[0]
+            assert np.allclose(zram, [x, y], atol=1e-9)
+            step = criteria.step[0]
+            margin, to_boundary = signed_margins(zram[None], SOLE)
+            if margin[0] >= 0.0:
+                assert np.array_equal(step, np.zeros(3))
+                continue
+            moved, _ = signed_margins(zram[None], SOLE + step[:2])
+            assert -1e-3 <= moved[0] <= 1e-9, (x, y, moved)
+            checked += 1
+            # The nearest boundary point inside an edge (not a corner): the paper's shift.
+            nearest = zram + to_boundary[0]
+            at_corner = np.min(np.linalg.norm(SOLE - nearest, axis=1)) < 1e-9
+            if not at_corner:
+                paper = paper_edge_shift(zram, SOLE, com, force, np.zeros(3), 0.0)
+                assert np.allclose(step, paper, atol=1e-9), (x, y)
+                compared += 1
+    assert checked > 300
+    assert compared > 100

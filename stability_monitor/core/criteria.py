@@ -48,6 +48,11 @@ class MeasuredBatch:
         self.force = np.full((n, c, 3), np.nan)  # world axes [N]
         self.torque = np.full((n, c, 3), np.nan)  # about the wrench frame origin [N m]
         self.origin = np.full((n, c, 3), np.nan)  # wrench frame origin in the world [m]
+        # Every contact's force and moment about the world origin, summed, then delayed
+        # like the differentiated accelerations (for the external wrench) [N, N m].
+        self.contact_total = np.full((n, 6), np.nan)
+        self.plane_point = np.full((n, c, 3), np.nan)  # contact (sole) frame origin [m]
+        self.plane_normal = np.full((n, c, 3), np.nan)  # its z axis: the sole normal
         self.sole_xy = np.full((n, max_sole_vertices, 2), np.nan)
         self.sole_count = np.zeros(n, dtype=np.int64)
         self.single_sole = np.zeros(n, dtype=bool)  # the soles are one ordered polygon
@@ -64,7 +69,8 @@ class MeasuredBatch:
         self.active[i] = False
         self.wrench_state[i] = WRENCH_MISSING
         for array in (self.com, self.com_velocity, self.hg, self.dhg, self.fri_wrench,
-                      self.force, self.torque, self.origin):
+                      self.force, self.torque, self.origin, self.plane_point,
+                      self.plane_normal, self.contact_total):
             array[i] = np.nan
         self.sole_count[i] = 0
         self.size += 1
@@ -74,9 +80,12 @@ class MeasuredBatch:
 class Criteria:
     """The criteria of ``n`` instants, as arrays (NaN where undefined).
 
-    Points are ground points ``(n, 2)`` in world axes [m]; vectors ``(n, 3)`` in world axes.
-    ``polygon`` is padded to ``(n, H + 1, 2)``: the first ``polygon_count[i]`` vertices
-    counter-clockwise, then the first vertex repeated.
+    Points are ground points ``(n, 2)`` in world axes [m], on the support plane at height
+    ``ground_z`` [m]; vectors ``(n, 3)`` in world axes. ``polygon`` is padded to
+    ``(n, H + 1, 2)``: the first ``polygon_count[i]`` vertices counter-clockwise, then the
+    first vertex repeated. Per contact: ``cop_per_contact`` (n, C, 2) on its own sole plane
+    (height ``cop_per_contact_z``), ``friction`` (n, C, 3): tangential over normal force
+    (x, y) and the margin ``mu - |f_t| / f_n``.
     """
 
     stamp_ns: np.ndarray
@@ -88,6 +97,9 @@ class Criteria:
     gcom: np.ndarray
     cop: np.ndarray
     cop_per_contact: np.ndarray  # (n, C, 2)
+    cop_per_contact_z: np.ndarray  # (n, C)
+    friction: np.ndarray  # (n, C, 3)
+    ground_z: np.ndarray  # (n,)
     zmp: np.ndarray
     fri: np.ndarray
     zram: np.ndarray
@@ -106,6 +118,8 @@ class Criteria:
     com_shift_residual: np.ndarray
     com_acceleration_change: np.ndarray
     com_acceleration_residual: np.ndarray
+    external_wrench: np.ndarray  # (n, 6): force [N], torque about the CoM [N m]
+    fri_moment: np.ndarray  # (n, 3) [N m]
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
@@ -119,16 +133,12 @@ class Criteria:
 
 
 def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
-                     ground_height: float, support: np.ndarray) -> Criteria:
+                     ground_height: float, support: np.ndarray,
+                     friction_coefficients: np.ndarray) -> Criteria:
     """Every criterion for the ``batch.size`` rows of ``batch``.
 
-    Per row (:func:`.kernels.criteria_rows`): the measured wrenches' moments about ``G``
-    (ZRAM paper Eq. 5) and the support reaction; the ground points (measured CoP and
-    ZRAM, model ZMP and ZRAM from ``R = m a_G - m g_vec`` with moment ``Hdot_G``, FRI from
-    the stance-fixed reconstruction, each contact's own CoP, ground CoM, capture point);
-    the support polygon and the signed margin of each point; the recovery strategies from
-    the measured wrenches with ``P`` the measured CoP. Nothing non-finite comes out: an
-    overflow is as undefined as a NaN.
+    Per row: :func:`.kernels.criteria_rows`. Nothing non-finite comes out: an overflow is
+    as undefined as a NaN.
 
     Args:
         batch: The measured instants.
@@ -136,45 +146,50 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         gravity: Gravity magnitude ``g`` [m/s^2] (along -z).
         ground_height: Ground height ``h`` [m].
         support: (C,) whether each contact counts in the support polygon.
+        friction_coefficients: (C,) each contact's ``mu``.
     """
     n = batch.size
     c = batch.force.shape[1]
     flags = np.empty(n, dtype=np.int64)
     points = np.empty((n, len(GROUND_POINTS), 2))
+    ground_z = np.empty(n)
     zram_model = np.empty((n, 2))
-    cop_per_contact = np.empty((n, c, 2))
+    per_contact = np.empty((n, c, 6))
     polygon = np.empty((n, batch.sole_xy.shape[1] + 1, 2))
     counts = np.empty(n, dtype=np.int64)
     margins = np.empty((n, len(GROUND_POINTS)))
     vectors = np.empty((n, len(GROUND_POINTS), 2))
-    hgdot_measured = np.empty((n, 3))
-    reaction = np.empty((n, 3))
-    step = np.empty((n, 3))
-    shift = np.empty((n, 3))
-    shift_residual = np.empty(n)
-    change = np.empty((n, 3))
-    change_residual = np.empty(n)
+    vectors3 = np.empty((n, kernels.VECTORS, 3))
+    residuals = np.empty((n, 2))
     widest = kernels.criteria_rows(
         n, float(mass), float(gravity), float(ground_height),
-        np.ascontiguousarray(support, dtype=np.bool_), batch.flags, batch.active,
+        np.ascontiguousarray(support, dtype=np.bool_),
+        np.ascontiguousarray(friction_coefficients, dtype=float), batch.flags, batch.active,
         batch.com, batch.com_velocity, batch.dhg, batch.fri_wrench, batch.force,
-        batch.torque, batch.origin, batch.sole_xy, batch.sole_count, batch.single_sole,
-        flags, points, zram_model, cop_per_contact, polygon, counts, margins, vectors,
-        hgdot_measured, reaction, step, shift, shift_residual, change, change_residual)
+        batch.torque, batch.origin, batch.contact_total, batch.plane_point,
+        batch.plane_normal, batch.sole_xy,
+        batch.sole_count, batch.single_sole, flags, points, ground_z, zram_model,
+        per_contact, polygon, counts, margins, vectors, vectors3, residuals)
     com = batch.com[:n].copy()
+    cop = kernels.CONTACT_COP
     return Criteria(
         stamp_ns=batch.stamp_ns[:n].copy(), flags=flags, active=batch.active[:n].copy(),
         wrench_state=batch.wrench_state[:n].copy(), com=com,
         com_velocity=batch.com_velocity[:n].copy(), gcom=points[:, GCOM],
-        cop=points[:, COP], cop_per_contact=cop_per_contact, zmp=points[:, ZMP],
-        fri=points[:, FRI], zram=points[:, ZRAM], zram_model=zram_model,
+        cop=points[:, COP], cop_per_contact=per_contact[:, :, cop:cop + 2],
+        cop_per_contact_z=per_contact[:, :, cop + 2],
+        friction=per_contact[:, :, kernels.CONTACT_FRICTION:], ground_z=ground_z,
+        zmp=points[:, ZMP], fri=points[:, FRI], zram=points[:, ZRAM], zram_model=zram_model,
         capture_point=points[:, CAPTURE_POINT], hg=batch.hg[:n].copy(),
-        hgdot=batch.dhg[:n, 3:].copy(),
-        hgdot_measured=hgdot_measured, ground_reaction_measured=reaction,
+        hgdot=batch.dhg[:n, 3:].copy(), hgdot_measured=vectors3[:, kernels.HGDOT_MEASURED],
+        ground_reaction_measured=vectors3[:, kernels.REACTION],
         polygon=polygon[:, :widest + 1], polygon_count=counts, margins=margins,
-        margin_vectors=vectors, step=step, com_shift=shift,
-        com_shift_residual=shift_residual, com_acceleration_change=change,
-        com_acceleration_residual=change_residual)
+        margin_vectors=vectors, step=vectors3[:, kernels.STEP],
+        com_shift=vectors3[:, kernels.COM_SHIFT], com_shift_residual=residuals[:, 0],
+        com_acceleration_change=vectors3[:, kernels.COM_ACCELERATION],
+        com_acceleration_residual=residuals[:, 1],
+        external_wrench=vectors3[:, kernels.EXTERNAL_FORCE:kernels.EXTERNAL_TORQUE + 1]
+        .reshape(n, 6), fri_moment=vectors3[:, kernels.FRI_MOMENT])
 
 
 def warm_up() -> bool:
@@ -190,5 +205,5 @@ def warm_up() -> bool:
     batch = MeasuredBatch(1, 1, 1)
     batch.failed(0)
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
-                     support=np.ones(1, dtype=bool))
+                     support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))
     return bool(sum(kernels.criteria_rows.stats.cache_misses.values()) > misses)

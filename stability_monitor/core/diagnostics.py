@@ -18,7 +18,9 @@ from .flags import (
     CONTACT_UNKNOWN,
     ERROR,
     FAILED,
+    FLIGHT,
     NO_SUPPORT,
+    OTHERS_UNKNOWN,
     OUTSIDE,
     TIME_JUMP,
     WARN,
@@ -48,6 +50,10 @@ def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
     yield (WARN, 'support contact state unknown (its wrench is missing, stale or invalid): '
            'support polygon and margins undefined', flags & CONTACT_UNKNOWN != 0)
     yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ok
+    yield (WARN, 'flight: the ground reaction is below 5 % of the weight: ground points '
+           'undefined', flags & FLIGHT != 0)
+    yield (WARN, 'a hand/tool wrench is missing: model ZMP and FRI undefined',
+           (flags & OTHERS_UNKNOWN != 0) & ok)
     for name, bit in OUTSIDE.items():
         yield WARN, f'{name} outside the support polygon', flags & bit != 0
 

@@ -60,6 +60,45 @@ class Differentiator:
         return self._estimate
 
 
+class MatchedLowPass:
+    """The :class:`Differentiator`'s delay for a signal that is not differentiated.
+
+    ``y_k = y_{k-1} + alpha ((x_k + x_{k-1}) / 2 - y_{k-1})``, ``alpha = dt / (tau + dt)``:
+    the mean of the last two samples is delayed by ``dt / 2`` like the backward
+    difference, then the same low-pass adds ``tau``. A measured quantity compared with a
+    differentiated one (a contact force against ``m a``) passes through this so that
+    both lag alike; without it their difference shows the signal's rate times the lag.
+
+    Args:
+        cutoff: Cut-off frequency ``f_c`` of the low-pass [Hz], as the differentiator's.
+    """
+
+    def __init__(self, cutoff: float) -> None:
+        if not cutoff > 0.0:
+            raise ValueError(f'cutoff must be positive [Hz], got {cutoff}')
+        self.tau = 1.0 / (2.0 * math.pi * cutoff)
+        self._last: np.ndarray | None = None
+        self._estimate: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the history."""
+        self._last = None
+        self._estimate = None
+
+    def update(self, x: np.ndarray, dt: float) -> np.ndarray:
+        """Add a sample ``x`` taken ``dt`` [s] after the previous one; the filtered value."""
+        if self._last is None or self._estimate is None:
+            self._last = np.array(x, dtype=float)
+            self._estimate = self._last.copy()
+            return self._estimate
+        if dt <= 0.0:
+            return self._estimate
+        middle = 0.5 * (x + self._last)
+        self._last = np.array(x, dtype=float)
+        self._estimate = self._estimate + dt / (self.tau + dt) * (middle - self._estimate)
+        return self._estimate
+
+
 class ContactDetector:
     """Contact state from the normal force, with hysteresis.
 

@@ -26,8 +26,10 @@ from numba import njit
 from .flags import (
     CONTACT_UNKNOWN,
     CP_OUTSIDE,
+    FLIGHT,
     FRI_OUTSIDE,
     NO_SUPPORT,
+    OTHERS_UNKNOWN,
     ZMP_OUTSIDE,
     ZRAM_OUTSIDE,
 )
@@ -80,6 +82,50 @@ def ground_point(fx: float, fy: float, fz: float, mx: float, my: float, cx: floa
     inverse = 1.0 / fz
     dz = h - cz
     return (_finite(cx + (dz * fx - my) * inverse), _finite(cy + (dz * fy + mx) * inverse))
+
+
+@njit(cache=True)
+def cop_on_plane(fx: float, fy: float, fz: float, mx: float, my: float, mz: float,
+                 cx: float, cy: float, cz: float, qx: float, qy: float, qz: float,
+                 nx: float, ny: float, nz: float) -> tuple[float, float, float]:
+    """The CoP of a contact's wrench on its own sole plane (point q, unit normal n).
+
+    *Derivation.* The wrench ``(f, m_c)`` about ``c`` is ``f`` acting at ``p`` plus a moment
+    along ``n`` iff ``m_c - (p - c) x f`` is parallel to ``n``. Take
+    ``p = c + (n x m_c) / (n . f) + t f``: with ``(n x m) x f = m (n . f) - n (m . f)`` the
+    moment about ``p`` is ``n (m_c . f) / (n . f)``, parallel to ``n`` for any ``t``, and
+    ``t = (q - c) . n / (n . f)`` puts ``p`` on the plane (``(n x m) . n = 0``). For a
+    horizontal sole (``n = z``) this is :func:`ground_point` at the sole's height; moving
+    the CoP along the force line to another height instead errs by ``dz f_t / f_n``.
+    NaN when ``n . f`` is too small.
+    """
+    fn = nx * fx + ny * fy + nz * fz
+    if not abs(fn) > MIN_NORMAL_FORCE:
+        return _NAN, _NAN, _NAN
+    inverse = 1.0 / fn
+    t = ((qx - cx) * nx + (qy - cy) * ny + (qz - cz) * nz) * inverse
+    return (_finite(cx + (ny * mz - nz * my) * inverse + t * fx),
+            _finite(cy + (nz * mx - nx * mz) * inverse + t * fy),
+            _finite(cz + (nx * my - ny * mx) * inverse + t * fz))
+
+
+@njit(cache=True)
+def friction_use(fx: float, fy: float, fz: float, nx: float, ny: float, nz: float,
+                 mu: float, out: np.ndarray) -> None:
+    """A contact's friction use into ``out`` (3,): ``f_t / f_n`` (x, y), ``mu - |f_t| / f_n``.
+
+    ``f_n = f . n`` along the sole normal, ``f_t = f - f_n n`` (world axes); Coulomb's
+    law holds while ``|f_t| <= mu f_n``, so a negative margin predicts slip. NaN when
+    the contact does not push (``f_n`` too small).
+    """
+    fn = nx * fx + ny * fy + nz * fz
+    if not fn > MIN_NORMAL_FORCE:
+        out[:] = _NAN
+        return
+    tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz
+    out[0] = tx / fn
+    out[1] = ty / fn
+    out[2] = mu - math.sqrt(tx * tx + ty * ty + tz * tz) / fn
 
 
 # ----------------------------------------------------------------------- support polygon
@@ -179,64 +225,6 @@ def signed_margins_rows(points: np.ndarray, polygon: np.ndarray, counts: np.ndar
 
 # ----------------------------------------------------------------------- recovery
 @njit(cache=True)
-def most_violated_edge(px: float, py: float, polygon: np.ndarray, count: int) -> int:
-    """The edge ``j`` (vertices ``j``, ``j + 1``) the point lies furthest beyond."""
-    best, chosen = -math.inf, 0
-    for j in range(count):
-        ex, ey = polygon[j + 1, 0] - polygon[j, 0], polygon[j + 1, 1] - polygon[j, 1]
-        length = math.hypot(ex, ey)
-        if not length > 0.0:
-            continue
-        outward = -(ex * (py - polygon[j, 1]) - ey * (px - polygon[j, 0])) / length
-        if outward > best:
-            best, chosen = outward, j
-    return chosen
-
-
-@njit(cache=True)
-def step_to_capture(zx: float, zy: float, zram_margin: float, polygon: np.ndarray,
-                    count: int, com: np.ndarray, force: np.ndarray, sigma: np.ndarray,
-                    h: float, out: np.ndarray) -> None:
-    """Strategy 1: edge shift ``d (k x e)`` bringing the ZRAM point in, into ``out`` (3,).
-
-    *Derivation* (ZRAM paper Eq. 10). The edge ``JK`` of the polygon that the ZRAM point
-    lies furthest beyond is moved to ``J' = J + d (k x e)``, ``e = JK / |JK|``, ``k`` the
-    ground normal. Asking that the moment about ``G`` of ``R`` acting on the shifted edge
-    line, plus the other moments ``sigma`` (non-support contacts, the ground's normal
-    moment), have no component along ``e``: ``e . (GJ' x R + sigma) = 0``, so
-    ``d = -e . (GJ x R + sigma) / e . ((k x e) x R)``.
-
-    Zero when the ZRAM point is inside, NaN when undefined.
-    """
-    out[:] = 0.0
-    defined = (math.isfinite(zx) and math.isfinite(zy) and count >= 3
-               and math.isfinite(force[0]) and math.isfinite(force[1])
-               and math.isfinite(force[2]))
-    if not defined:
-        out[:] = _NAN
-        return
-    if not zram_margin < 0.0:
-        return
-    j = most_violated_edge(zx, zy, polygon, count)
-    ex, ey = polygon[j + 1, 0] - polygon[j, 0], polygon[j + 1, 1] - polygon[j, 1]
-    length = math.hypot(ex, ey)
-    ex, ey = ex / length, ey / length
-    nx, ny = -ey, ex  # k x e
-    fx, fy, fz = force[0], force[1], force[2]
-    # e . ((k x e) x F), and -e . ((J - G) x F + sigma)
-    denominator = ex * (ny * fz) + ey * (-nx * fz)
-    gx, gy, gz = polygon[j, 0] - com[0], polygon[j, 1] - com[1], h - com[2]
-    mx = gy * fz - gz * fy + sigma[0]
-    my = gz * fx - gx * fz + sigma[1]
-    numerator = -(ex * mx + ey * my)
-    if not abs(denominator) > 1e-12:
-        out[:] = _NAN
-        return
-    d = numerator / denominator
-    out[0], out[1], out[2] = _finite(d * nx), _finite(d * ny), 0.0
-
-
-@njit(cache=True)
 def solve_cross(b: np.ndarray, c: np.ndarray, out: np.ndarray) -> float:
     """Minimum-norm ``x`` with ``x × b = c`` into ``out``; returns ``|b·c| / |b|``.
 
@@ -262,93 +250,175 @@ def solve_cross(b: np.ndarray, c: np.ndarray, out: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------- a batch
+#: Rows of the per-row vectors (``vectors3[:, k]``).
+(HGDOT_MEASURED, REACTION, STEP, COM_SHIFT, COM_ACCELERATION, EXTERNAL_FORCE,
+ EXTERNAL_TORQUE, FRI_MOMENT) = range(8)
+VECTORS = 8
+#: Columns of the per-contact outputs (``per_contact[:, c, k]``): its CoP on its sole
+#: plane (x, y, z), its friction use (tangential over normal force, x, y, and the margin).
+CONTACT_COP, CONTACT_FRICTION = 0, 3
+#: Below this fraction of the weight, the ground reaction is no ground reaction: flight.
+FLIGHT_FRACTION = 0.05
+
+
 @njit(cache=True)
 def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.ndarray,
-                  flags_in: np.ndarray, active: np.ndarray, com: np.ndarray,
-                  com_velocity: np.ndarray, dhg: np.ndarray, fri_wrench: np.ndarray,
-                  force: np.ndarray, torque: np.ndarray, origin: np.ndarray,
+                  mu: np.ndarray, flags_in: np.ndarray, active: np.ndarray,
+                  com: np.ndarray, com_velocity: np.ndarray, dhg: np.ndarray,
+                  fri_wrench: np.ndarray, force: np.ndarray, torque: np.ndarray,
+                  origin: np.ndarray, contact_total: np.ndarray, plane_point: np.ndarray,
+                  plane_normal: np.ndarray,
                   sole_xy: np.ndarray, sole_count: np.ndarray, single_sole: np.ndarray,
-                  flags: np.ndarray, points: np.ndarray, zram_model: np.ndarray,
-                  cop_per_contact: np.ndarray, polygon: np.ndarray, counts: np.ndarray,
-                  margins: np.ndarray, vectors: np.ndarray, hgdot_measured: np.ndarray,
-                  reaction: np.ndarray, step: np.ndarray, shift: np.ndarray,
-                  shift_residual: np.ndarray, change: np.ndarray,
-                  change_residual: np.ndarray) -> int:
+                  flags: np.ndarray, points: np.ndarray, ground_z: np.ndarray,
+                  zram_model: np.ndarray, per_contact: np.ndarray, polygon: np.ndarray,
+                  counts: np.ndarray, margins: np.ndarray, vectors: np.ndarray,
+                  vectors3: np.ndarray, residuals: np.ndarray) -> int:
     """Every criterion of rows ``0..n-1`` (see :func:`.criteria.compute_criteria`).
 
-    ``points`` (n, P, 2) receives the ground points in :data:`GROUND_POINTS` order.
+    Per row: the measured wrenches' moments about ``G`` (ZRAM paper Eq. 5), split into the
+    support contacts' (the ground reaction ``R``) and the others' (hands, tools: ``Q``,
+    moments ``GS x Q + tau``); each support contact's CoP on its own sole plane; the
+    support plane, horizontal at the height of those CoPs (weighted by their vertical
+    forces; ``h`` without any), an assumption when the soles are not coplanar (a foot on
+    a step: the robot's ground points then lie between the two heights); the ground
+    points on it: the measured CoP and ZRAM point from
+    ``R`` (the feet only), the model ZMP and ZRAM point from the *ground part* of the
+    model reaction ``m (a - g_vec) - sum Q`` with moment ``Hdot_G - sum (GS x Q + tau)``
+    (PHYSICS.md: a hand push must not move them), the FRI from the stance-fixed
+    reconstruction's ground part, the ground CoM and the capture point; each contact's
+    friction use; the support polygon and every
+    point's signed margin; the recovery suggestions; the external wrench; the FRI's
+    unbalanced moment. With ``|R_z|`` below :data:`FLIGHT_FRACTION` of the weight
+    (measured, or the model's ground part) the ground points are undefined (flight).
+
+    ``points`` (n, P, 2) receives the ground points in :data:`GROUND_POINTS` order,
+    ``vectors3`` (n, :data:`VECTORS`, 3) the vectors named above it, ``per_contact``
+    (n, C, 6) the per-contact outputs, ``residuals`` (n, 2) the strategies' residuals.
 
     Returns:
         The widest support polygon's vertex count.
     """
     contacts = force.shape[1]
     weight = mass * gravity
+    flight_force = FLIGHT_FRACTION * weight
     widest = 0
-    moment_at_com = np.empty(3)
+    moment = np.empty(3)
     support_force = np.empty(3)
     support_moment = np.empty(3)
+    other_force = np.empty(3)
+    other_moment = np.empty(3)
     total_force = np.empty(3)
-    sigma = np.empty(3)
     com_to_cop = np.empty(3)
+    ground = np.empty(6)
+    fri_force = np.empty(3)
+    fri_moment = np.empty(3)
     for i in range(n):
         g = com[i]
-        # Measured wrenches: moments about G (ZRAM paper Eq. 5) and the support reaction.
+        row_flags = flags_in[i]
+        out = vectors3[i]
+        # Measured wrenches: moments about G (ZRAM paper Eq. 5), support and others.
         support_force[:] = 0.0
         support_moment[:] = 0.0
+        other_force[:] = 0.0
+        other_moment[:] = 0.0
         total_force[:] = 0.0
-        hgdot_measured[i, :] = 0.0
-        all_measured = True
+        out[HGDOT_MEASURED] = 0.0
+        support_measured = True
+        others_measured = True
         any_support = False
+        plane_sum = 0.0
+        plane_weight = 0.0
         for k in range(contacts):
             f, tau, o = force[i, k], torque[i, k], origin[i, k]
-            any_support = any_support or (active[i, k] and support[k])
+            c_out = per_contact[i, k]
+            c_out[:] = _NAN
+            on_support = active[i, k] and support[k]
+            any_support = any_support or on_support
             if math.isnan(f[0]) or math.isnan(f[1]) or math.isnan(f[2]):  # no wrench
-                all_measured = False
-                cop_per_contact[i, k, :] = _NAN
+                if support[k]:
+                    support_measured = False
+                else:
+                    others_measured = False
                 continue
             rx, ry, rz = o[0] - g[0], o[1] - g[1], o[2] - g[2]
-            moment_at_com[0] = tau[0] + ry * f[2] - rz * f[1]
-            moment_at_com[1] = tau[1] + rz * f[0] - rx * f[2]
-            moment_at_com[2] = tau[2] + rx * f[1] - ry * f[0]
+            moment[0] = tau[0] + ry * f[2] - rz * f[1]
+            moment[1] = tau[1] + rz * f[0] - rx * f[2]
+            moment[2] = tau[2] + rx * f[1] - ry * f[0]
             for a in range(3):
                 total_force[a] += f[a]
-                hgdot_measured[i, a] += moment_at_com[a]
+                out[HGDOT_MEASURED, a] += moment[a]
                 if support[k]:
                     support_force[a] += f[a]
-                    support_moment[a] += moment_at_com[a]
-            if active[i, k] and support[k]:
-                cop_per_contact[i, k, 0], cop_per_contact[i, k, 1] = ground_point(
-                    f[0], f[1], f[2], tau[0], tau[1], o[0], o[1], o[2], h)
-            else:
-                cop_per_contact[i, k, :] = _NAN
+                    support_moment[a] += moment[a]
+                else:
+                    other_force[a] += f[a]
+                    other_moment[a] += moment[a]
+            q, nrm = plane_point[i, k], plane_normal[i, k]
+            if on_support:
+                c_out[0], c_out[1], c_out[2] = cop_on_plane(
+                    f[0], f[1], f[2], tau[0], tau[1], tau[2], o[0], o[1], o[2],
+                    q[0], q[1], q[2], nrm[0], nrm[1], nrm[2])
+                if not math.isnan(c_out[2]) and f[2] > 0.0:
+                    plane_sum += c_out[2] * f[2]
+                    plane_weight += f[2]
+            if active[i, k]:
+                friction_use(f[0], f[1], f[2], nrm[0], nrm[1], nrm[2], mu[k],
+                             c_out[CONTACT_FRICTION:])
+        all_measured = support_measured and others_measured
         if not all_measured:
-            hgdot_measured[i, :] = _NAN
-        valid = all_measured and any_support
+            out[HGDOT_MEASURED] = _NAN
+        if not others_measured:
+            row_flags |= OTHERS_UNKNOWN
+        # The support plane: the height of the contacts' CoPs (on their soles), weighted
+        # by their vertical forces; a tipping foot's CoP is on its edge, on the ground.
+        hs = plane_sum / plane_weight if plane_weight > 0.0 else h
+        ground_z[i] = hs
+        measured = support_measured and any_support
+        flight = measured and support_force[2] < flight_force
 
-        # Ground points: CoP and ZRAM from the measured support reaction, model ZMP and
-        # ZRAM from R = m a_G - m g_vec with moment Hdot_G about G, FRI from the
-        # stance-fixed reconstruction, ground CoM, capture point.
+        # The model reaction's ground part (hands and tools removed).
+        d = dhg[i]
+        for a in range(3):
+            ground[a] = d[a] - other_force[a]
+            ground[3 + a] = d[3 + a] - other_moment[a]
+        ground[2] += weight
+        if not math.isnan(ground[2]) and ground[2] < flight_force:
+            flight = True
+        if flight:
+            row_flags |= FLIGHT
+
+        # Ground points on the support plane.
         p = points[i]
-        if valid:
+        if measured and not flight:
             p[COP, 0], p[COP, 1] = ground_point(
                 support_force[0], support_force[1], support_force[2], support_moment[0],
-                support_moment[1], g[0], g[1], g[2], h)
+                support_moment[1], g[0], g[1], g[2], hs)
             p[ZRAM, 0], p[ZRAM, 1] = ground_point(
                 support_force[0], support_force[1], support_force[2], 0.0, 0.0,
-                g[0], g[1], g[2], h)
+                g[0], g[1], g[2], hs)
         else:
             p[COP, :] = _NAN
             p[ZRAM, :] = _NAN
-        d = dhg[i]
-        p[ZMP, 0], p[ZMP, 1] = ground_point(d[0], d[1], d[2] + weight, d[3], d[4],
-                                            g[0], g[1], g[2], h)
-        zram_model[i, 0], zram_model[i, 1] = ground_point(d[0], d[1], d[2] + weight, 0.0, 0.0,
-                                                          g[0], g[1], g[2], h)
+        if others_measured and not flight:
+            p[ZMP, 0], p[ZMP, 1] = ground_point(ground[0], ground[1], ground[2], ground[3],
+                                                ground[4], g[0], g[1], g[2], hs)
+            zram_model[i, 0], zram_model[i, 1] = ground_point(
+                ground[0], ground[1], ground[2], 0.0, 0.0, g[0], g[1], g[2], hs)
+        else:
+            p[ZMP, :] = _NAN
+            zram_model[i, :] = _NAN
         w = fri_wrench[i]
-        p[FRI, 0], p[FRI, 1] = ground_point(w[0], w[1], w[2], w[3], w[4], w[6], w[7], w[8],
-                                            h)
+        for a in range(3):
+            fri_force[a] = w[a] - other_force[a]
+            fri_moment[a] = w[3 + a] - other_moment[a]
+        if others_measured and not flight:
+            p[FRI, 0], p[FRI, 1] = ground_point(fri_force[0], fri_force[1], fri_force[2],
+                                                fri_moment[0], fri_moment[1],
+                                                w[6], w[7], w[8], hs)
+        else:
+            p[FRI, :] = _NAN
         p[GCOM, 0], p[GCOM, 1] = g[0], g[1]
-        height = g[2] - h
+        height = g[2] - hs
         scale = math.sqrt(height / gravity) if height > 1e-6 else _NAN  # 1 / omega
         p[CAPTURE_POINT, 0] = _finite(g[0] + com_velocity[i, 0] * scale)
         p[CAPTURE_POINT, 1] = _finite(g[1] + com_velocity[i, 1] * scale)
@@ -369,29 +439,56 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
             margins[i, k], vectors[i, k, 0], vectors[i, k, 1] = signed_margin(
                 p[k, 0], p[k, 1], polygon[i], count)
 
-        # Recovery strategies from the measured wrenches, with P the measured CoP.
-        com_to_cop[0], com_to_cop[1], com_to_cop[2] = (p[COP, 0] - g[0], p[COP, 1] - g[1],
-                                                       h - g[2])
-        fx, fy, fz = support_force[0], support_force[1], support_force[2]
-        hm = hgdot_measured[i]
-        sigma[0] = hm[0] - (com_to_cop[1] * fz - com_to_cop[2] * fy)
-        sigma[1] = hm[1] - (com_to_cop[2] * fx - com_to_cop[0] * fz)
-        sigma[2] = hm[2] - (com_to_cop[0] * fy - com_to_cop[1] * fx)
-        if valid:
-            step_to_capture(p[ZRAM, 0], p[ZRAM, 1], margins[i, ZRAM], polygon[i], count, g,
-                            support_force, sigma, h, step[i])
-            reaction[i, :] = support_force
+        # Strategy 1, the step: from the nearest polygon point to the ZRAM point.
+        zram_margin = margins[i, ZRAM]
+        if math.isnan(zram_margin) or count < 3:
+            out[STEP] = _NAN
+        elif zram_margin < 0.0:
+            out[STEP, 0], out[STEP, 1] = -vectors[i, ZRAM, 0], -vectors[i, ZRAM, 1]
+            out[STEP, 2] = 0.0
         else:
-            step[i, :] = _NAN
-            total_force[:] = _NAN
-            reaction[i, :] = _NAN
-        shift_residual[i] = solve_cross(total_force, hm, shift[i])
-        change_residual[i] = solve_cross(com_to_cop, hm, change[i])
-        change[i, 0] /= mass
-        change[i, 1] /= mass
-        change[i, 2] /= mass
+            out[STEP] = 0.0
+        # Strategies 2 and 3, with every measured wrench and P the measured CoP.
+        hm = out[HGDOT_MEASURED]
+        com_to_cop[0], com_to_cop[1], com_to_cop[2] = (p[COP, 0] - g[0], p[COP, 1] - g[1],
+                                                       hs - g[2])
+        if all_measured and any_support:
+            out[REACTION] = support_force
+            residuals[i, 0] = solve_cross(total_force, hm, out[COM_SHIFT])
+        else:
+            out[REACTION] = _NAN
+            out[COM_SHIFT] = _NAN
+            residuals[i, 0] = _NAN
+        residuals[i, 1] = solve_cross(com_to_cop, hm, out[COM_ACCELERATION])
+        for a in range(3):
+            out[COM_ACCELERATION, a] /= mass
+        # External wrench: what the model needs beyond every measured contact, from the
+        # contacts' sum delayed like the model's accelerations (``contact_total``: force,
+        # moment about the world origin; about G: ``M - G x F``).
+        ct = contact_total[i]
+        if all_measured:
+            for a in range(3):
+                out[EXTERNAL_FORCE, a] = d[a] - ct[a]
+            out[EXTERNAL_FORCE, 2] += weight
+            out[EXTERNAL_TORQUE, 0] = d[3] - (ct[3] - (g[1] * ct[2] - g[2] * ct[1]))
+            out[EXTERNAL_TORQUE, 1] = d[4] - (ct[4] - (g[2] * ct[0] - g[0] * ct[2]))
+            out[EXTERNAL_TORQUE, 2] = d[5] - (ct[5] - (g[0] * ct[1] - g[1] * ct[0]))
+        else:
+            out[EXTERNAL_FORCE] = _NAN
+            out[EXTERNAL_TORQUE] = _NAN
+        # The FRI's unbalanced moment: its reaction moved to the nearest sole point B.
+        if math.isnan(p[FRI, 0]) or count < 3:
+            out[FRI_MOMENT] = _NAN
+        elif margins[i, FRI] >= 0.0:
+            out[FRI_MOMENT] = 0.0
+        else:
+            bx = p[FRI, 0] + vectors[i, FRI, 0] - w[6]
+            by = p[FRI, 1] + vectors[i, FRI, 1] - w[7]
+            bz = hs - w[8]
+            out[FRI_MOMENT, 0] = _finite(fri_moment[0] - (by * fri_force[2] - bz * fri_force[1]))
+            out[FRI_MOMENT, 1] = _finite(fri_moment[1] - (bz * fri_force[0] - bx * fri_force[2]))
+            out[FRI_MOMENT, 2] = 0.0
 
-        row_flags = flags_in[i]
         if not any_support and not row_flags & CONTACT_UNKNOWN:
             row_flags |= NO_SUPPORT
         if margins[i, ZRAM] < 0.0:

@@ -17,7 +17,7 @@ import pinocchio as pin
 from .base_state import OdometryBase, StanceFootBase, fixed_frame_motion
 from .criteria import Criteria, MeasuredBatch, compute_criteria, warm_up
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
-from .filters import ContactDetector, Differentiator
+from .filters import ContactDetector, Differentiator, MatchedLowPass
 from .flags import (
     ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
@@ -94,10 +94,13 @@ class StabilityMonitor:
             raise ConfigError(str(err)) from err
         self.contact_names = tuple(c.params.name for c in self.contacts)
         self.support = np.array([c.params.support for c in self.contacts])
+        self.friction_coefficients = np.array([c.params.friction_coefficient
+                                               for c in self.contacts])
         self.max_sole_vertices = sum(len(c.params.sole_vertices) for c in self.contacts
                                      if c.params.support)
         self._velocity_filter = Differentiator(params.acceleration_cutoff)
         self._acceleration_filter = Differentiator(params.acceleration_cutoff)
+        self._contact_filter = MatchedLowPass(params.acceleration_cutoff)
         self._odometry_base = OdometryBase(
             self.base_in_root, params.acceleration_cutoff,
             round(params.odometry_timeout * 1e9),
@@ -124,6 +127,7 @@ class StabilityMonitor:
         """Forget filter and contact history (after a jump back in time)."""
         self._velocity_filter.reset()
         self._acceleration_filter.reset()
+        self._contact_filter.reset()
         self._odometry_base.reset()
         for contact in self.contacts:
             contact.detector.reset()
@@ -168,7 +172,8 @@ class StabilityMonitor:
     def finish(self, batch: MeasuredBatch) -> Criteria:
         """Every criterion for the rows of ``batch``."""
         return compute_criteria(batch, mass=self.mass, gravity=self.gravity,
-                                ground_height=self.ground_height, support=self.support)
+                                ground_height=self.ground_height, support=self.support,
+                                friction_coefficients=self.friction_coefficients)
 
     def measure(self, sample: Sample, batch: MeasuredBatch) -> None:
         """Measure one aligned sample into the next row of ``batch``.
@@ -258,6 +263,7 @@ class StabilityMonitor:
         elif dt * 1e9 > self._gap_ns:  # joint states stopped for a while: start again
             self._velocity_filter.reset()
             self._acceleration_filter.reset()
+            self._contact_filter.reset()
         velocity_known = True
         if not use_message:
             rates = self._velocity_filter.update(self.robot.joint_positions_of(q), dt)
@@ -310,6 +316,11 @@ class StabilityMonitor:
                     for is_active, wrench in zip(active, wrench_of, strict=True)]
         self.fill_row(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
                       stance_fixed=stance_mode, velocity_known=velocity_known)
+        total = batch.contact_total[batch.size - 1]
+        if np.isfinite(total).all():  # delayed like the accelerations
+            total[:] = self._contact_filter.update(total, dt)
+        else:
+            self._contact_filter.reset()
 
     def fill_row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
               a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
@@ -352,6 +363,8 @@ class StabilityMonitor:
                 batch.force[i, k] = np.nan
                 batch.torque[i, k] = np.nan
                 batch.origin[i, k] = np.nan
+                batch.plane_point[i, k] = np.nan
+                batch.plane_normal[i, k] = np.nan
                 continue
             placement = pin.updateFramePlacement(model, data,
                                                  contact.wrench_frames[wrench.frame])
@@ -359,6 +372,16 @@ class StabilityMonitor:
             batch.force[i, k] = rotation @ wrench.force_in_frame
             batch.torque[i, k] = rotation @ wrench.torque_in_frame
             batch.origin[i, k] = placement.translation
+            sole = pin.updateFramePlacement(model, data, contact.frame_id)
+            batch.plane_point[i, k] = sole.translation
+            batch.plane_normal[i, k] = sole.rotation[:, 2]
+        f, o = batch.force[i], batch.origin[i]  # (C, 3); np.cross is slow on small arrays
+        total = batch.contact_total[i]
+        total[:3] = f.sum(axis=0)
+        total[3] = (o[:, 1] * f[:, 2] - o[:, 2] * f[:, 1]).sum()
+        total[4] = (o[:, 2] * f[:, 0] - o[:, 0] * f[:, 2]).sum()
+        total[5] = (o[:, 0] * f[:, 1] - o[:, 1] * f[:, 0]).sum()
+        total[3:] += batch.torque[i].sum(axis=0)
         count = 0
         supporting = 0
         upright = True

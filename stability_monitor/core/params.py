@@ -136,6 +136,9 @@ CONTACT_PARAMETERS: tuple[Parameter, ...] = (
     Parameter('support', bool, True,
               '`false`: a hand or tool contact, counted in `R` and `Hdot_G`, not in the '
               'support polygon'),
+    Parameter('friction_coefficient', float, 0.7,
+              'Coulomb friction coefficient of the contact, for `~/<c>/friction`',
+              positive),
 )
 
 
@@ -158,6 +161,7 @@ class ContactParams:
     sole_vertices: tuple[tuple[float, float], ...]
     contact_force_threshold: float = _default('contact_force_threshold', CONTACT_PARAMETERS)
     support: bool = _default('support', CONTACT_PARAMETERS)
+    friction_coefficient: float = _default('friction_coefficient', CONTACT_PARAMETERS)
 
     @property
     def sole_vertices_in_frame(self) -> np.ndarray:

@@ -75,10 +75,14 @@ def stamp_of(buf: bytes | memoryview) -> int:
     return int(sec) * 1_000_000_000 + int(nanosec)
 
 
-def decode_triple(buf: bytes | memoryview) -> np.ndarray:
-    """x, y, z of a ``PointStamped`` or ``Vector3Stamped`` (the last three float64)."""
+def decode_triple(buf: bytes | memoryview, count: int = 3) -> np.ndarray:
+    """The last ``count`` float64 of a message.
+
+    x, y, z of a ``PointStamped`` or ``Vector3Stamped``; with ``count=6``, force and
+    torque of a ``WrenchStamped``.
+    """
     _check(buf)
-    return np.frombuffer(buf, dtype='<f8', count=3, offset=len(buf) - 24).copy()
+    return np.frombuffer(buf, dtype='<f8', count=count, offset=len(buf) - 8 * count).copy()
 
 
 class JointStateDecoder:
@@ -163,8 +167,9 @@ def decode_odometry(buf: bytes | memoryview) -> tuple[OdometrySample, str, str]:
 class StampedEncoder:
     """Encode messages of one ``frame_id`` whose body follows a std_msgs/Header.
 
-    ``PointStamped`` and ``Vector3Stamped`` share one layout (header, three float64);
-    ``PolygonStamped`` is a header and a sequence of float32 triples.
+    ``PointStamped``, ``Vector3Stamped`` and ``WrenchStamped`` share one layout (header,
+    three or six float64); ``PolygonStamped`` is a header and a sequence of float32
+    triples.
     """
 
     def __init__(self, frame_id: str) -> None:
@@ -183,12 +188,15 @@ class StampedEncoder:
         return (self._header(stamp_ns) + self._pad8
                 + struct.pack('<3d', float(values[0]), float(values[1]), float(values[2])))
 
-    def triples(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
-        """Many :meth:`triple` messages at once (one buffer, sliced): (n,) stamps, (n, 3)."""
+    def many(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
+        """Many messages at once (one buffer, sliced): (n,) stamps, (n, k) values.
+
+        ``k = 3``: :meth:`triple` messages; ``k = 6``: ``WrenchStamped`` (force, torque).
+        """
         n = len(stamps_ns)
         layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
                            ('frame', f'V{len(self._frame)}'), ('pad', f'V{len(self._pad8)}'),
-                           ('values', '<f8', (3,))])
+                           ('values', '<f8', (values.shape[1],))])
         records = np.zeros(n, dtype=layout)
         records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
         sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)

@@ -70,7 +70,11 @@ class ResultTable:
         rows = self._values[start:start + n]
         column = 0
         for quantity in self.quantities:
+            keep = quantity.csv_values()
+            if not keep:
+                continue
             block = values(criteria, quantity)
+            block = block[..., keep].reshape(n, -1)
             rows[:, column:column + block.shape[1]] = block
             column += block.shape[1]
         active = ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)

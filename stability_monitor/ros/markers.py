@@ -18,8 +18,8 @@ def _rgba(colour: str) -> ColorRGBA:
     return ColorRGBA(r=r, g=g, b=b, a=1.0)
 
 
-def markers(criteria: Criteria, row: int, polygon: np.ndarray | None, world_frame: str,
-            ground_height: float) -> MarkerArray:
+def markers(criteria: Criteria, row: int, polygon: np.ndarray | None,
+            world_frame: str) -> MarkerArray:
     """Row ``row`` as RViz / Foxglove markers: a sphere per ground point, the polygon."""
     array = MarkerArray()
     stamp = _stamp(int(criteria.stamp_ns[row]))
@@ -35,7 +35,7 @@ def markers(criteria: Criteria, row: int, polygon: np.ndarray | None, world_fram
             marker.action = Marker.DELETE
         else:
             marker.pose.position.x, marker.pose.position.y = float(xy[0]), float(xy[1])
-            marker.pose.position.z = ground_height
+            marker.pose.position.z = float(criteria.ground_z[row])
             marker.pose.orientation.w = 1.0
             marker.scale.x = marker.scale.y = marker.scale.z = 0.03
             marker.color = _rgba(point.colour)

@@ -47,7 +47,15 @@ from ..core.flags import ERROR, OK, WARN
 from ..core.params import NODE_NAME, Params, as_flat, description, params_from_flat, resolve_path
 from ..io.cdr import CdrError, StampedEncoder
 from ..io.decode import InputDecoder
-from ..outputs import POINT, POLYGON_TOPIC, TRIPLE_TOPICS, polygon_points, triple_values
+from ..outputs import (
+    POINT,
+    POLYGON_TOPIC,
+    VECTOR,
+    WRENCH,
+    polygon_points,
+    stream_values,
+    streams,
+)
 from .markers import markers
 from .qos import LATCHED_QOS, SENSOR_QOS, STREAM_QOS
 
@@ -104,9 +112,10 @@ class StabilityMonitorNode(Node):
         self._last_log: dict[str, float] = {}
         params = self.params
 
-        self._outputs = [(t, self.create_publisher(
-            PointStamped if t.msgtype == POINT else Vector3Stamped, f'~/{t.topic}', STREAM_QOS))
-            for t in TRIPLE_TOPICS]
+        types = {POINT: PointStamped, VECTOR: Vector3Stamped, WRENCH: WrenchStamped}
+        self._outputs = [(stream, self.create_publisher(types[stream.msgtype],
+                                                        f'~/{stream.topic}', STREAM_QOS))
+                         for stream in streams([c.name for c in params.contacts])]
         self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
                                                   STREAM_QOS)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
@@ -263,26 +272,22 @@ class StabilityMonitorNode(Node):
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
-        h = self.params.ground_height
-        values = triple_values(criteria, h)[rows]  # (r, topics, 3)
-        defined = np.isfinite(values).all(axis=2)
         stamps = criteria.stamp_ns[rows]
-        data = self._encoder.triples(np.repeat(stamps, values.shape[1]),
-                                     values.reshape(-1, 3))
-        publishers = self._outputs
-        for r, row in enumerate(rows):
-            base = r * len(publishers)
-            for k, ok in enumerate(defined[r].tolist()):
-                if ok:
-                    publishers[k][1].publish(data[base + k])
-            stamp = int(stamps[r])
-            points = polygon_points(criteria, row, h)
+        for stream, publisher in self._outputs:
+            values = stream_values(criteria, stream)[rows]
+            defined = np.isfinite(values).all(axis=1)
+            if not defined.any():
+                continue
+            for data in self._encoder.many(stamps[defined], values[defined]):
+                publisher.publish(data)
+        for row, stamp in zip(rows, stamps.tolist(), strict=True):
+            points = polygon_points(criteria, row)
             if points is not None:
                 self._polygon_pub.publish(self._encoder.polygon(stamp, points))
             if self.markers_period_ns and stamp - self._last_markers >= self.markers_period_ns:
                 self._last_markers = stamp
-                self._markers_pub.publish(markers(criteria, row, points, self.params.world_frame,
-                                                  self.params.ground_height))
+                self._markers_pub.publish(markers(criteria, row, points,
+                                                  self.params.world_frame))
 
     def _set_status(self, status: tuple[int, str]) -> None:
         changed = status[0] != self._status[0]

@@ -99,11 +99,16 @@ class HumanoidSim:
             contact frame).
         timestep: Physics step [s].
         gains: Joint PD gains.
+        friction: Coulomb friction coefficient between the robot and the floor.
+        platform: Height of a platform the robot stands on (a box under both feet) [m].
+        hand: A non-support contact the scenario's hand force acts on: the force is
+            applied at its frame's origin and its sensor measures it exactly.
     """
 
     def __init__(self, urdf: Path, params: Params, *,
                  sensor_frames: Mapping[str, str] | None = None, timestep: float = 0.0005,
-                 gains: Gains | None = None) -> None:
+                 gains: Gains | None = None, friction: float = 1.0, platform: float = 0.0,
+                 hand: str | None = None) -> None:
         self.robot = RobotModel(urdf)
         self.params = params
         spec = mujoco.MjSpec.from_file(str(urdf))
@@ -112,12 +117,18 @@ class HumanoidSim:
         floor = spec.worldbody.add_geom(name='floor', type=mujoco.mjtGeom.mjGEOM_PLANE,
                                         size=[20.0, 20.0, 0.1])
         floor.contype, floor.conaffinity = 0, 1
+        self.platform = platform
+        if platform > 0.0:
+            box = spec.worldbody.add_geom(name='platform', type=mujoco.mjtGeom.mjGEOM_BOX,
+                                          size=[0.6, 0.6, platform / 2],
+                                          pos=[0.0, 0.0, platform / 2])
+            box.contype, box.conaffinity = 0, 1
         for geom in spec.geoms:
-            if geom.name != 'floor':
+            if geom.name not in ('floor', 'platform'):
                 geom.contype, geom.conaffinity = 1, 0  # robot touches the floor, not itself
             geom.solref = [0.004, 1.0]
             geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
-            geom.friction = [1.0, 0.005, 0.0001]
+            geom.friction = [friction, 0.005, 0.0001]
         gains = gains or Gains()
         for joint in spec.joints:
             if joint.name in self.robot.joint_names:
@@ -151,6 +162,14 @@ class HumanoidSim:
                                           model.frames[fid].placement.copy())
         self._pin_data = model.createData()
         self._push = np.zeros(3)
+        self.hand = hand
+        self._hand_force = np.zeros(3)
+        if hand is not None:
+            if params.contact(hand).support:
+                raise ModelError(f'{hand!r} is a support contact, not a hand')
+            self._hand_frame = model.getFrameId(params.contact(hand).frame)
+            self._hand_body = self.mj.body(
+                self._body_of_joint(model.frames[self._hand_frame].parentJoint)).id
 
     def _body_of_joint(self, joint: int) -> str:
         for frame in self.robot.model.frames:
@@ -166,11 +185,40 @@ class HumanoidSim:
 
     @push_force.setter
     def push_force(self, force: np.ndarray) -> None:
-        # Applied at once, so that what frame() reports now (accelerations, contact
-        # forces) already includes it, as the next step will.
         self._push = np.asarray(force, dtype=float).copy()
-        self.data.xfrc_applied[:] = 0.0
-        self.data.xfrc_applied[self._torso_body, :3] = self._push
+        self._apply()
+
+    @property
+    def hand_force(self) -> np.ndarray:
+        """Force on the hand contact's frame origin [N], world axes (measured by its sensor)."""
+        return self._hand_force
+
+    @hand_force.setter
+    def hand_force(self, force: np.ndarray) -> None:
+        self._hand_force = np.asarray(force, dtype=float).copy()
+        self._apply()
+
+    def _hand_origin(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """The hand's MuJoCo body, its frame origin and rotation in the world."""
+        body = self._hand_body
+        rotation = self.data.xmat[body].reshape(3, 3)
+        frame = self.robot.model.frames[self._hand_frame].placement
+        return body, self.data.xpos[body] + rotation @ frame.translation, \
+            rotation @ frame.rotation
+
+    def _apply(self) -> None:
+        """Apply the push on the torso and the hand force at the hand frame's origin.
+
+        At once, so that what frame() reports includes them, as the next step will.
+        """
+        applied = self.data.xfrc_applied
+        applied[:] = 0.0
+        applied[self._torso_body, :3] = self._push
+        if self.hand is not None and self._hand_force.any():
+            body, origin, _ = self._hand_origin()
+            applied[body, :3] += self._hand_force
+            # xfrc_applied acts at the body's CoM: add the moment of the offset.
+            applied[body, 3:] += cross(origin - self.data.xipos[body], self._hand_force)
 
     # ------------------------------------------------------------------ set-up
     def reset(self, posture: Mapping[str, float] | None = None, *,
@@ -191,8 +239,9 @@ class HumanoidSim:
         sole_frame = sole or self.params.contacts[0].frame
         sole_in_root = data.oMf[model.getFrameId(sole_frame)]
         root = pin.SE3(np.eye(3), np.zeros(3)) * sole_in_root.inverse()
-        root.translation[2] += 0.0005  # released a hair above the floor
+        root.translation[2] += 0.0005 + self.platform  # released a hair above the floor
         mujoco.mj_resetData(self.mj, self.data)
+        self._hand_force = np.zeros(3)
         self.push_force = np.zeros(3)
         self.data.qpos[:3] = root.translation
         quat = pin.Quaternion(root.rotation)
@@ -213,6 +262,9 @@ class HumanoidSim:
         error = self.targets - data.qpos[self._qadr]
         data.qfrc_applied[:] = 0.0
         data.qfrc_applied[self._dadr] = self._kp * error
+        if self.hand is not None and self._hand_force.any():
+            mujoco.mj_kinematics(self.mj, data)  # where the hand is now
+            self._apply()
         mujoco.mj_step(self.mj, data)
 
     @property
@@ -268,8 +320,10 @@ class HumanoidSim:
         ``ground_force`` (sum of all contact forces on the robot), ``cop`` (pressure-weighted
         centre of the contact points, NaN without contact), ``cop_<contact>`` per foot,
         ``zram``, ``capture_point``, ``hgdot`` (Pinocchio's centroidal rate at MuJoCo's
-        q, v, qacc), ``tilt_<contact>`` (angle of each sole's normal from vertical [rad]) and
-        ``other_contact_force`` (force on bodies without a sensor: the robot has fallen).
+        q, v, qacc), ``tilt_<contact>`` (angle of each sole's normal from vertical [rad]),
+        ``other_contact_force`` (force on bodies without a sensor: the robot has fallen),
+        ``external_force`` and ``external_torque`` (the push, its moment about the CoM),
+        ``sole_speed_<contact>`` (horizontal speed of each contact frame [m/s]).
         """
         mujoco.mj_forward(self.mj, self.data)
         data = self.data
@@ -289,7 +343,13 @@ class HumanoidSim:
                 force += f
                 moment += cross(point - origin, f)
                 foot_weighted += point[:2] * f[2]
-            wrenches[name] = (frame, frame_rotation.T @ force, frame_rotation.T @ moment)
+            measured, measured_moment = force, moment
+            if name == self.hand:  # its sensor measures the force applied to it
+                _, hand_origin, _ = self._hand_origin()
+                measured = force + self._hand_force
+                measured_moment = moment + cross(hand_origin - origin, self._hand_force)
+            wrenches[name] = (frame, frame_rotation.T @ measured,
+                              frame_rotation.T @ measured_moment)
             total_force += force
             weighted += foot_weighted
             if truth:
@@ -312,7 +372,7 @@ class HumanoidSim:
         values['ground_force'] = total_force
         values['cop'] = (weighted / total_force[2] if total_force[2] > 1.0
                          else np.full(2, np.nan))
-        h = self.params.ground_height
+        h = self.params.ground_height + self.platform
         values['zram'] = (com[:2] - (com[2] - h) / total_force[2] * total_force[:2]
                           if total_force[2] > 1.0 else np.full(2, np.nan))
         omega = np.sqrt(self.params.gravity / (com[2] - h))
@@ -320,6 +380,17 @@ class HumanoidSim:
         q, v, a = self._pinocchio_state()
         pin.computeCentroidalMomentumTimeVariation(self.robot.model, self._pin_data, q, v, a)
         values['hgdot'] = self._pin_data.dhg.angular.copy()
+        # The push: the only force on the robot no sensor measures (the hand's is measured).
+        values['external_force'] = self._push.copy()
+        values['external_torque'] = cross(data.xipos[self._torso_body] - com, self._push)
+        model = self.robot.model
+        pin.forwardKinematics(model, self._pin_data, q, v)
+        for contact in self.params.contacts:
+            velocity = pin.getFrameVelocity(model, self._pin_data,
+                                            model.getFrameId(contact.frame),
+                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            values[f'sole_speed_{contact.name}'] = np.array(
+                [float(np.hypot(*velocity.linear[:2]))])
         values['q'], values['v'], values['a'] = q, v, a
         return self._published(wrenches, values, v)
 

@@ -154,6 +154,8 @@ def run(sim: HumanoidSim, scenario: Scenario, params: Params, *, rate: float = 1
         if is_joint:
             command = scenario(sim.time - start)
             sim.push_force = command.push
+            if sim.hand is not None:
+                sim.hand_force = command.hand
         stamp = STAMP_OFFSET_NS + elapsed
         has_odometry = elapsed % odometry_ns == 0
         has_wrench = elapsed >= offset_ns and (elapsed - offset_ns) % wrench_ns == 0
