@@ -28,6 +28,7 @@ joint-state period:
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,6 +47,16 @@ HISTORY = 64
 #: An input whose stamps go back by more than this restarts its history (a bag loop) [ns].
 MAX_REORDER_NS = 10_000_000
 
+#: Half a joint-state period until the period is known (1 kHz) [ns].
+DEFAULT_TOLERANCE_NS = 500_000
+
+#: Joint states waiting at most; beyond, the oldest is measured (bounded memory when log
+#: times stand still in a bag and an input is dead).
+MAX_WAITING = 256
+
+#: Other joint_states publishers (distinct joint sets) kept at most.
+MAX_GROUPS = 16
+
 #: Called as ``report(category, detail, level)`` for a dropped message or skipped sample.
 Reporter = Callable[[str, str, int], None]
 
@@ -58,14 +69,14 @@ _NONE: frozenset[str] = frozenset()
 
 
 class _Stream:
-    """Recent messages of one input, with its period estimated from the stamps.
+    """Recent messages of one input in stamp order, with its period estimated from them.
 
     Args:
         timeout_ns: A message further than this from a joint state is not used for it,
             and an input silent for longer is not waited for [ns].
     """
 
-    __slots__ = ('_diffs', 'history', 'last', 'period', 'timeout')
+    __slots__ = ('_diffs', 'history', 'jitter', 'last', 'period', 'timeout')
 
     def __init__(self, timeout_ns: int) -> None:
         self.timeout = timeout_ns
@@ -73,53 +84,99 @@ class _Stream:
         self._diffs: deque[int] = deque(maxlen=7)
         self.last: int | None = None  # newest stamp
         self.period: int | None = None  # median stamp difference [ns]
+        self.jitter = 0  # spread of the recent stamp differences [ns]
 
     def clear(self) -> None:
+        """Forget the messages (the period, a property of the publisher, is kept)."""
         self.history.clear()
-        self._diffs.clear()
         self.last = None
-        self.period = None
 
     def add(self, stamp: int, message: Message) -> None:
         last = self.last
-        if last is not None:
-            if stamp < last - MAX_REORDER_NS:  # went back in time: start again
-                self.clear()
-            elif stamp > last:
+        history = self.history
+        if last is not None and stamp < last - MAX_REORDER_NS:  # back in time: start again
+            self.clear()
+            last = None
+        if last is None or stamp >= last:
+            if last is not None and stamp > last:
                 self._diffs.append(stamp - last)
-                self.period = sorted(self._diffs)[len(self._diffs) // 2]
-        self.history.append((stamp, message))
-        if self.last is None or stamp > self.last:
+                self._estimate()
+            history.append((stamp, message))
             self.last = stamp
+            return
+        # A late message (reordered in transport): into its place, so the history stays
+        # in stamp order, and the period from the history (the arrival order lied).
+        k = len(history)
+        while k > 0 and history[k - 1][0] > stamp:
+            k -= 1
+        if len(history) == history.maxlen:
+            if k == 0:
+                return  # older than everything kept
+            history.popleft()
+            k -= 1
+        history.insert(k, (stamp, message))
+        stamps = [entry[0] for entry in list(history)[-(self._diffs.maxlen or 7) - 1:]]
+        self._diffs.clear()
+        self._diffs.extend(b - a for a, b in itertools.pairwise(stamps) if b > a)
+        if self._diffs:
+            self._estimate()
+
+    def _estimate(self) -> None:
+        """Period (median difference) and jitter from the recent stamp differences."""
+        ordered = sorted(self._diffs)
+        period = ordered[len(ordered) // 2]
+        self.period = period
+        # The spread of the differences near the period (a dropout's gap is not jitter),
+        # at most half a period.
+        regular = [d for d in ordered if period // 2 <= d <= period + period // 2]
+        self.jitter = min(regular[-1] - regular[0], period // 2)
 
     def complete(self, t: int, tol: int) -> bool:
         """Whether nothing more is expected from this input for a joint state at ``t``.
 
-        An input not seen yet (start, after a time jump) is waited for: its first message
-        may be on its way.
+        Complete when a message stamped at or after ``t`` is there (and none is missing
+        just before it), when the input's next
+        message is predicted after ``t + tol`` (its last stamp plus its period, less its
+        jitter), or when it has been silent for longer than its timeout. An input not seen
+        yet (start, after a time jump) is waited for: its first message may be on its way.
         """
         last = self.last
         if last is None:
             return False
-        if last >= t - tol or t - last > self.timeout:
-            return True
         period = self.period
-        return period is not None and last + period > t + tol
+        if last >= t:
+            if period is None:
+                return True
+            # Unless a message just before t is missing while a later one has come (two
+            # messages of this input swapped in transport): the first at or after t and
+            # the one before it must be about a period apart.
+            after = last
+            for stamp, _ in reversed(self.history):
+                if stamp < t:
+                    return after - stamp <= period + self.jitter + period // 2
+                after = stamp
+            return True
+        if t - last > self.timeout:
+            return True
+        return period is not None and last + period - self.jitter > t + tol
 
     def nearest(self, t: int, tol: int) -> Message | None:
-        """The message nearest to ``t`` stamped at most ``t + tol``, within the timeout."""
+        """The message nearest to ``t`` stamped at most ``t + tol``, within the timeout.
+
+        On equal distances the later one. The history is in stamp order: the scan stops
+        at the first message stamped at or before ``t``.
+        """
         best: Message | None = None
         best_gap = self.timeout + 1
         newest = t + tol
-        oldest = t - self.timeout
         for stamp, message in reversed(self.history):
             if stamp > newest:
                 continue
-            if stamp < oldest:
-                break
-            gap = abs(t - stamp)
+            gap = t - stamp if stamp <= t else stamp - t
             if gap < best_gap:
                 best, best_gap = message, gap
+            if stamp <= t:
+                break
         return best
 
 
@@ -169,7 +226,7 @@ class InputSession:
         self._odometry = _Stream(round(params.odometry_timeout * 1e9))
         self._uses_odometry = params.base.source == 'odometry'
         self._joints = _Stream(self._joint_timeout_ns)  # the samples' own stamps
-        self._groups: dict[tuple[str, ...], _Stream] = {}  # other joint_states publishers
+        self._groups: dict[frozenset[str], _Stream] = {}  # other joint_states publishers
         self._model_joints = frozenset(monitor.robot.joint_names)
         self._key_joints = monitor.key_joints
         self._pending: deque[_Pending] = deque()
@@ -214,14 +271,22 @@ class InputSession:
         if (missing and names and len(joints.position) == len(names)
                 and self._key_joints.isdisjoint(names)):
             # Another publisher's joints (a hand driver): kept for the samples.
-            group = self._groups.get(names)
+            key = frozenset(names)
+            group = self._groups.get(key)
             if group is None:
-                group = self._groups[names] = _Stream(self._joint_timeout_ns)
+                if len(self._groups) >= MAX_GROUPS:
+                    self._report('joint_states dropped', f'more than {MAX_GROUPS} '
+                                 'different joint sets without the leg joints', WARN)
+                    return
+                group = self._groups[key] = _Stream(self._joint_timeout_ns)
             group.add(joints.stamp_ns, joints)
             self._release(now_ns)
             return
         self._jumped(joints.stamp_ns)
         self._joints.add(joints.stamp_ns, joints)
+        if len(self._pending) >= MAX_WAITING:
+            self.timed_out += 1
+            self._measure(self._pending.popleft())
         self._pending.append(_Pending(joints, now_ns, missing=missing))
         self._release(now_ns)
 
@@ -285,8 +350,9 @@ class InputSession:
             self._sink(criteria, arrivals)
 
     def _tolerance(self) -> int:
+        """Half the joint-state period (before it is known: half of 1 ms)."""
         period = self._joints.period
-        return 0 if period is None else period // 2
+        return DEFAULT_TOLERANCE_NS if period is None else period // 2
 
     def _release(self, now_ns: int) -> None:
         pending = self._pending
@@ -299,7 +365,7 @@ class InputSession:
     def _complete(self, head: _Pending) -> bool:
         assert head.joints is not None
         if head.missing and not head.missing.issubset(
-                name for names in self._groups for name in names):
+                name for group in self._groups for name in group):
             return False  # the rest may come from another publisher not seen yet
         t = head.joints.stamp_ns
         tol = self._tolerance()
@@ -317,10 +383,11 @@ class InputSession:
         positions = [joints.position]
         velocities = [joints.velocity]
         have = set(names)
-        for group_names, group in self._groups.items():
+        for group in self._groups.values():
             other = group.nearest(t, tol)
             if not isinstance(other, JointStateSample):
                 continue
+            group_names = other.names
             take = [i for i, n in enumerate(group_names) if n not in have]
             if not take:
                 continue
