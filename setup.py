@@ -15,6 +15,7 @@ ROS = [
     'ros-jazzy-diagnostic-msgs',
     'ros-jazzy-std-srvs',
     'ros-jazzy-rmw-fastrtps-cpp',
+    'ros-jazzy-ament-index-python',
 ]
 
 setup(
@@ -28,12 +29,12 @@ setup(
         (f'share/{PACKAGE}/urdf', glob('urdf/*.urdf')),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
+        (f'share/{PACKAGE}/viewing', glob('viewing/*')),
     ],
     python_requires='>=3.10',
     install_requires=[
         'setuptools',
         'numpy>=1.24',
-        'scipy>=1.10',
         'numba>=0.59',
         'pin>=3.0',
         'pyyaml>=6.0',
@@ -45,7 +46,8 @@ setup(
     extras_require={
         'ros': ROS,
         'sim': ['mujoco>=3.2'],
-        'test': ['pytest>=7.0', 'hypothesis>=6.80', 'ruff>=0.5', 'mypy>=1.8'],
+        'test': ['pytest>=7.0', 'hypothesis>=6.80', 'ruff>=0.5', 'mypy>=1.8', 'scipy>=1.10',
+                 'colcon-common-extensions>=0.3'],
         'talos': ['example-robot-data>=4.0'],
     },
     zip_safe=True,

@@ -28,7 +28,7 @@ import pinocchio as pin
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from stability_monitor.analyze import analyze, write_outputs
+from stability_monitor.analyze import OutputBag, analyze
 from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
 from stability_monitor.io import messages
 from stability_monitor.io.bag import (
@@ -37,9 +37,9 @@ from stability_monitor.io.bag import (
     TYPESTORE,
     WRENCH_STAMPED,
     InputBag,
-    McapWriter,
 )
 from stability_monitor.io.table import ResultTable
+from stability_monitor.io.writer import McapWriter
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -156,7 +156,7 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     out['CSV'] = time.perf_counter() - start
     start = time.perf_counter()
     with McapWriter(folder / 'stability.mcap') as writer:
-        write_outputs(writer, criteria, log_times, params)
+        OutputBag(writer, robot, params).write(criteria, log_times)
     out['output MCAP'] = time.perf_counter() - start
     shutil.rmtree(folder)
     return out

@@ -27,10 +27,11 @@ from .core.params import load_params
 from .io import messages
 from .io.bag import STRING, TYPESTORE
 from .io.cdr import decode_triple
+from .io.writer import McapWriter
 from .quantities import POINTS, by_name
 from .resources import share_path
 from .sim.humanoid import HumanoidSim
-from .sim.record import STAMP_OFFSET_NS, Sent, connections, run
+from .sim.record import STAMP_OFFSET_NS, Sent, input_topics, run
 from .sim.scenario import Scenario
 
 SENSORS = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'}
@@ -179,7 +180,6 @@ def _merge(inputs: Path, outputs: Path, target: Path) -> None:
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 
-    from .io.bag import McapWriter
 
     def input_messages() -> Any:
         with AnyReader([inputs], default_typestore=TYPESTORE) as reader:
@@ -191,7 +191,7 @@ def _merge(inputs: Path, outputs: Path, target: Path) -> None:
             for schema, channel, message in make_reader(stream).iter_messages():
                 yield message.log_time, channel.topic, schema.name, message.data
 
-    with McapWriter(target) as writer:
+    with McapWriter(target, metadata=False) as writer:
         for log_time, topic, msgtype, data in heapq.merge(input_messages(), output_messages(),
                                                           key=lambda m: m[0]):
             writer.write(topic, msgtype, log_time, data)
@@ -201,7 +201,6 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
              factor: float = 1.0, viewer: bool = False, live: bool | None = None) -> int:
     """Run the live demo; returns the process exit code."""
     from rich.console import Console
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
@@ -241,17 +240,14 @@ def run_demo(out: Path, *, scenario_name: str = 'full', duration: float | None =
                 viewer_handle = mujoco.viewer.launch_passive(sim.mj, sim.data)
         console.print(f'demo: scenario {scenario_name!r}, {duration:.1f} s of simulated '
                       f'time at 1 kHz, x{factor:g} real time; monitor node pid {node.pid}')
-        writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)  # on close
-        with writer:
-            conns = connections(writer, params)
-            description = writer.add_connection('/robot_description', STRING,
-                                                typestore=TYPESTORE)
-            writer.write(description, STAMP_OFFSET_NS, messages.string(
+        bag.mkdir(parents=True, exist_ok=True)
+        # zstd chunks (Foxglove opens it), offered QoS recorded (robot_description latched)
+        with McapWriter(bag / 'input_bag.mcap') as writer:
+            writer.write('/robot_description', STRING, STAMP_OFFSET_NS, messages.string(
                 Path(params.robot_description_file).read_text()))
             interrupted = _simulate(sim, scenario, duration, factor, params, ros, writer,
-                                    conns, state, console, live, scenario_name,
-                                    viewer_handle)
+                                    input_topics(params), state, console, live,
+                                    scenario_name, viewer_handle)
         time.sleep(1.0)  # the monitor's last outputs
     finally:
         if viewer_handle is not None:
@@ -300,7 +296,7 @@ def _simulate(sim: HumanoidSim, scenario: Scenario, duration: float, factor: flo
             if isinstance(item, Sent):
                 key = item.contact or item.kind
                 publishers[key].publish(item.data)
-                writer.write(conns[key], item.log_time_ns, item.data)
+                writer.write(*conns[key], item.log_time_ns, item.data)
                 continue
             t = item.time
             state.phase, state.sim_time = item.phase, t

@@ -20,7 +20,8 @@ from stability_monitor.analyze import analyze
 from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
 from stability_monitor.io import messages
-from stability_monitor.io.bag import JOINT_STATE, ODOMETRY, TYPESTORE, WRENCH_STAMPED, McapWriter
+from stability_monitor.io.bag import JOINT_STATE, ODOMETRY, TYPESTORE, WRENCH_STAMPED
+from stability_monitor.io.writer import McapWriter
 from stability_monitor.outputs import streams
 
 SAMPLES = 400
@@ -309,3 +310,32 @@ def test_a_killed_recording_is_analysed_up_to_the_damage(standing_bag: Path,
     assert code == 1
     assert 'cannot read bag' in line
     assert 'with nothing readable before it' in line
+
+
+def test_output_folder_is_a_bag_with_the_robot(standing_bag: Path, tmp_path: Path) -> None:
+    """``analyze``'s output folder is a rosbag2 bag (metadata.yaml + MCAP with compressed
+    chunks): it reads back with rosbags and holds /tf with every URDF link (for the 3D
+    panel), /robot_description offered transient local, and the markers."""
+    import pinocchio as pin
+
+    out = tmp_path / 'out'
+    summary = analyze(standing_bag, load_params(PARAMS), out_dir=out, write_plot=False)
+    assert summary.bag is not None
+    assert (out / 'metadata.yaml').exists()
+    links = {f.name for f in RobotModel(URDF).model.frames if f.type == pin.FrameType.BODY}
+    children: set[str] = set()
+    with AnyReader([out], default_typestore=TYPESTORE) as reader:
+        topics = {c.topic: c for c in reader.connections}
+        assert '/robot_description' in topics
+        assert '/stability_monitor/markers' in topics
+        assert '/stability_monitor/external_wrench' in topics
+        qos = topics['/robot_description'].ext.offered_qos_profiles
+        assert qos[0].durability.name.lower() == 'transient_local', qos
+        for connection, _, raw in reader.messages(connections=[topics['/tf']]):
+            msg = reader.deserialize(raw, connection.msgtype)
+            children |= {t.child_frame_id for t in msg.transforms}
+    assert children == links
+    with (out / 'stability.mcap').open('rb') as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    assert chunks
+    assert {c.compression for c in chunks} == {'zstd'}

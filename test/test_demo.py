@@ -48,3 +48,28 @@ def test_readme_analyze_example(tmp_path: Path) -> None:
     assert process.returncode == 0, process.stderr
     assert '8000 samples' in process.stdout
     assert (tmp_path / 'out' / 'stability.png').exists()
+
+
+def test_example_bag_opens_without_rosbag2(tmp_path: Path) -> None:
+    """The example bag is a plain MCAP file (chunk compression, no file compression):
+    the mcap library reads it as it is; its metadata offers /robot_description transient
+    local, so ``ros2 bag play`` latches it again."""
+    import yaml
+    from mcap.reader import make_reader
+
+    bag = ROOT / 'examples' / 'demo_full'
+    (mcap,) = bag.glob('*.mcap')
+    with mcap.open('rb') as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None
+        assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
+        topics = {c.topic for c in summary.channels.values()}
+        assert {'/joint_states', '/odom', '/robot_description'} <= topics
+        assert sum(1 for _ in reader.iter_messages(topics=['/joint_states'])) == 8000
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['compression_mode'] == ''
+    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+           for t in info['topics_with_message_count']}
+    assert qos['/robot_description'][0]['durability'] == 'transient_local'
+    assert qos['/joint_states'][0]['durability'] == 'volatile'

@@ -21,6 +21,25 @@ from stability_monitor.sim.humanoid import STANDING
 pytestmark = pytest.mark.ros
 
 
+class _FakeClock:
+    """A monotonic clock that moves only when told."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def _publish_diagnostics(node) -> None:
+    """The diagnostics timer once its pacing interval has passed."""
+    node.clock.advance(0.25)
+    node._on_diagnostics_timer()
+
+
 class _Sink:
     """Stands in for a publisher: keeps what would have been published."""
 
@@ -50,6 +69,7 @@ def node():
     node._outputs = [(topic, sink) for (topic, _), sink in zip(node._outputs, sinks,
                                                                 strict=True)]
     node.markers_period_ns = 0
+    node.clock = _FakeClock()  # the diagnostics' time: advanced by the tests
     yield node, sinks
     node.destroy_node()
     rclpy.try_shutdown(context=context)
@@ -256,12 +276,14 @@ def test_each_fault_is_named_in_diagnostics_then_cleared(node, kind: str) -> Non
             stamp += 1_000_000
             for which, raw in _fault(monitor_node, 'none', stamp):
                 _feed(monitor_node, which, raw)
-        level_before = monitor_node._status[0]
+            monitor_node.clock.advance(1.0)  # past the hold of the filters' restart WARN
+        level_before = monitor_node.inputs_status.level
         counted = dict(monitor_node._errors)
         stamp += 100_000_000  # 100 ms on: the last odometry is stale for the dropout case
         published = [len(s.data) for s in sinks]
         for which, raw in _fault(monitor_node, kind, stamp):
             _feed(monitor_node, which, raw)
+        _publish_diagnostics(monitor_node)
         level, text, category = FAULTS[kind]
         raised = [d for d in diagnostics.published if d[0] == level]
         assert raised, (kind, diagnostics.published)
@@ -272,11 +294,14 @@ def test_each_fault_is_named_in_diagnostics_then_cleared(node, kind: str) -> Non
         for sink, before in zip(sinks, published, strict=True):
             for data in sink.data[before:]:
                 assert np.isfinite(np.frombuffer(data[-24:], dtype='<f8')).all(), kind
+        monitor_node.clock.advance(1.0)  # the fault's level is held for 0.5 s
         for _ in range(3):
             stamp += 1_000_000
             for which, raw in _fault(monitor_node, 'none', stamp):
                 _feed(monitor_node, which, raw)
-        assert monitor_node._status[0] == level_before == 0, monitor_node._status
+        _publish_diagnostics(monitor_node)
+        assert monitor_node.inputs_status.level == level_before == 0, \
+            monitor_node.inputs_status.message
         assert diagnostics.published[-1][0] == 0
     finally:
         monitor_node._diagnostics_pub = saved
@@ -291,19 +316,22 @@ def test_silence_is_reported_then_cleared(node) -> None:
     monitor_node._diagnostics_pub = diagnostics
     try:
         stamp = next(_EXAMPLE_START)
-        for which, raw in _fault(monitor_node, 'none', stamp) + _fault(
-                monitor_node, 'none', stamp + 1_000_000):  # the filters restart: two samples
+        for which, raw in _fault(monitor_node, 'none', stamp):  # the filters restart
             _feed(monitor_node, which, raw)
-        monitor_node._on_diagnostics_timer()
+        monitor_node.clock.advance(1.0)
+        for which, raw in _fault(monitor_node, 'none', stamp + 1_000_000):
+            _feed(monitor_node, which, raw)
+        _publish_diagnostics(monitor_node)
         assert diagnostics.published[-1][:2] == (0, 'running')
         monitor_node._last_arrival -= 2.5  # as if the last joint state came 2.5 s ago
-        monitor_node._on_diagnostics_timer()
+        _publish_diagnostics(monitor_node)
         level, message, _ = diagnostics.published[-1]
         assert level == 1
         assert message.startswith('no joint_states for 2.5 s: nothing to monitor')
+        monitor_node.clock.advance(1.0)
         for which, raw in _fault(monitor_node, 'none', stamp + 2_000_000):
             _feed(monitor_node, which, raw)
-        monitor_node._on_diagnostics_timer()
+        _publish_diagnostics(monitor_node)
         assert diagnostics.published[-1][:2] == (0, 'running')
     finally:
         monitor_node._diagnostics_pub = saved

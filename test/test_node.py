@@ -173,7 +173,8 @@ def test_live_outputs_equal_analyze(live_run) -> None:
     _, summary, messages, _ = live_run
     offline: dict[str, dict[int, object]] = {}
     with summary.bag.open('rb') as stream:
-        for schema, channel, message in make_reader(stream).iter_messages():
+        for schema, channel, message in make_reader(stream).iter_messages(
+                topics=list(OUTPUTS)):
             msg = TYPESTORE.deserialize_cdr(message.data, schema.name)
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             offline.setdefault(channel.topic, {})[stamp] = msg
@@ -210,7 +211,7 @@ def test_urdf_from_topic_and_sim_time(live_run) -> None:
     in_bag_time = [s for s in stamps if first - 1.0 <= s <= last + 1.0]
     assert len(in_bag_time) >= 0.5 * len(stamps), stamps
     names = {s.name for d in diagnostics for s in d.status}
-    assert names == {'stability_monitor: stability'}
+    assert names == {'stability_monitor: inputs', 'stability_monitor: balance'}
 
 
 def test_bad_parameters_or_urdf_refuse_to_start(tmp_path: Path) -> None:

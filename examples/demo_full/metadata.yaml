@@ -1,62 +1,104 @@
 rosbag2_bagfile_information:
-  compression_format: zstd
-  compression_mode: file
-  custom_data: null
+  version: 9
+  storage_identifier: mcap
   duration:
     nanoseconds: 7999000000
-  files:
-  - duration:
-      nanoseconds: 7999000000
-    message_count: 32001
-    path: input_bag.mcap.zstd
-    starting_time:
-      nanoseconds_since_epoch: 1700000000000000000
-  message_count: 32001
-  relative_file_paths:
-  - input_bag.mcap.zstd
-  ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 1700000000000000000
-  storage_identifier: mcap
+  message_count: 32001
   topics_with_message_count:
-  - message_count: 8000
-    topic_metadata:
-      name: /joint_states
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 8000
-    topic_metadata:
-      name: /odom
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: nav_msgs/msg/Odometry
-      type_description_hash: 
-        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 8000
-    topic_metadata:
-      name: /left_foot/wrench
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: geometry_msgs/msg/WrenchStamped
-      type_description_hash: 
-        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-  - message_count: 8000
-    topic_metadata:
-      name: /right_foot/wrench
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: geometry_msgs/msg/WrenchStamped
-      type_description_hash: 
-        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-  - message_count: 1
-    topic_metadata:
+  - topic_metadata:
       name: /robot_description
-      offered_qos_profiles: []
-      serialization_format: cdr
       type: std_msgs/msg/String
-      type_description_hash: 
-        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  version: 9
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1
+        reliability: reliable
+        durability: transient_local
+        deadline: &id001
+          sec: 9223372036
+          nsec: 854775807
+        lifespan: *id001
+        liveliness: automatic
+        liveliness_lease_duration: *id001
+        avoid_ros_namespace_conventions: false
+      type_description_hash: ''
+    message_count: 1
+  - topic_metadata:
+      name: /left_foot/wrench
+      type: geometry_msgs/msg/WrenchStamped
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1000
+        reliability: reliable
+        durability: volatile
+        deadline: *id001
+        lifespan: *id001
+        liveliness: automatic
+        liveliness_lease_duration: *id001
+        avoid_ros_namespace_conventions: false
+      type_description_hash: ''
+    message_count: 8000
+  - topic_metadata:
+      name: /right_foot/wrench
+      type: geometry_msgs/msg/WrenchStamped
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1000
+        reliability: reliable
+        durability: volatile
+        deadline: *id001
+        lifespan: *id001
+        liveliness: automatic
+        liveliness_lease_duration: *id001
+        avoid_ros_namespace_conventions: false
+      type_description_hash: ''
+    message_count: 8000
+  - topic_metadata:
+      name: /odom
+      type: nav_msgs/msg/Odometry
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1000
+        reliability: reliable
+        durability: volatile
+        deadline: *id001
+        lifespan: *id001
+        liveliness: automatic
+        liveliness_lease_duration: *id001
+        avoid_ros_namespace_conventions: false
+      type_description_hash: ''
+    message_count: 8000
+  - topic_metadata:
+      name: /joint_states
+      type: sensor_msgs/msg/JointState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1000
+        reliability: reliable
+        durability: volatile
+        deadline: *id001
+        lifespan: *id001
+        liveliness: automatic
+        liveliness_lease_duration: *id001
+        avoid_ros_namespace_conventions: false
+      type_description_hash: ''
+    message_count: 8000
+  compression_format: ''
+  compression_mode: ''
+  relative_file_paths:
+  - input_bag.mcap
+  files:
+  - path: input_bag.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1700000000000000000
+    duration:
+      nanoseconds: 7999000000
+    message_count: 32001
+  custom_data: {}
+  ros_distro: jazzy

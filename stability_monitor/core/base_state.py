@@ -91,14 +91,14 @@ class OdometryBase:
         self.frame_in_root = frame_in_root
         self.timeout_ns = timeout_ns
         self.twist_in_world = twist_in_world
-        self._filter = Differentiator(cutoff)
+        self.filter = Differentiator(cutoff)
         self._stamp: int | None = None
         self._acceleration: np.ndarray | None = None
         self._jerk: np.ndarray | None = None
 
     def reset(self) -> None:
         """Forget the differentiation history (time jump)."""
-        self._filter.reset()
+        self.filter.reset()
         self._stamp = None
         self._acceleration = None
         self._jerk = None
@@ -126,11 +126,11 @@ class OdometryBase:
         if stamp != self._stamp:
             last = self._stamp
             if last is not None and not 0 < stamp - last <= self.timeout_ns:
-                self._filter.reset()  # a gap, or back in time: start again
+                self.filter.reset()  # a gap, or back in time: start again
                 last = None
             dt = 0.0 if last is None else (stamp - last) * 1e-9
             previous = self._acceleration
-            self._acceleration = self._filter.update(twist, dt)
+            self._acceleration = self.filter.update(twist, dt)
             self._jerk = (None if previous is None or self._acceleration is None or dt <= 0
                           else (self._acceleration - previous) / dt)
             self._stamp = stamp

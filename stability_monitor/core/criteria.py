@@ -32,11 +32,13 @@ class MeasuredBatch:
         max_sole_vertices: Most vertices of the active support soles together.
     """
 
-    def __init__(self, capacity: int, contacts: int, max_sole_vertices: int) -> None:
+    def __init__(self, capacity: int, contacts: int, max_sole_vertices: int,
+                 nq: int = 7) -> None:
         n, c = capacity, contacts
         self.capacity = capacity
         self.size = 0
         self.stamp_ns = np.zeros(n, dtype=np.int64)
+        self.q = np.full((n, nq), np.nan)  # the configuration measured (for /tf)
         self.flags = np.zeros(n, dtype=np.int64)
         self.active = np.zeros((n, c), dtype=bool)
         self.wrench_state = np.zeros((n, c), dtype=np.int8)
@@ -68,7 +70,7 @@ class MeasuredBatch:
         self.flags[i] = FAILED
         self.active[i] = False
         self.wrench_state[i] = WRENCH_MISSING
-        for array in (self.com, self.com_velocity, self.hg, self.dhg, self.fri_wrench,
+        for array in (self.q, self.com, self.com_velocity, self.hg, self.dhg, self.fri_wrench,
                       self.force, self.torque, self.origin, self.plane_point,
                       self.plane_normal, self.contact_total):
             array[i] = np.nan
@@ -120,6 +122,7 @@ class Criteria:
     com_acceleration_residual: np.ndarray
     external_wrench: np.ndarray  # (n, 6): force [N], torque about the CoM [N m]
     fri_moment: np.ndarray  # (n, 3) [N m]
+    q: np.ndarray  # (n, nq): the configuration (NaN where the sample failed)
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
@@ -189,7 +192,7 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         com_acceleration_change=vectors3[:, kernels.COM_ACCELERATION],
         com_acceleration_residual=residuals[:, 1],
         external_wrench=vectors3[:, kernels.EXTERNAL_FORCE:kernels.EXTERNAL_TORQUE + 1]
-        .reshape(n, 6), fri_moment=vectors3[:, kernels.FRI_MOMENT])
+        .reshape(n, 6), fri_moment=vectors3[:, kernels.FRI_MOMENT], q=batch.q[:n].copy())
 
 
 def warm_up() -> bool:

@@ -1,8 +1,9 @@
 """What a row of criteria says about itself: the diagnostics of the node and ``analyze``.
 
-One table (:func:`_diagnostics`) of every message a row can carry, read row by row for
-``/diagnostics`` (:func:`describe`) and column-wise for ``analyze``'s summary
-(:func:`summarize`).
+One table (:func:`_diagnostics`) of every message a row can carry about its inputs (the
+node's and the sensors' health), read row by row for ``/diagnostics`` (:func:`describe`)
+and column-wise for ``analyze``'s summary (:func:`summarize`); and :func:`balance`, the
+robot's balance in one status: stable, at risk or falling, with the point that says so.
 """
 
 from __future__ import annotations
@@ -20,19 +21,21 @@ from .flags import (
     FAILED,
     FLIGHT,
     NO_SUPPORT,
+    OK,
     OTHERS_UNKNOWN,
     OUTSIDE,
     TIME_JUMP,
     WARN,
     WRENCH_INVALID,
     WRENCH_MISSING,
+    ZMP_OUTSIDE,
 )
 
-__all__ = ['describe', 'summarize']
+__all__ = ['balance', 'describe', 'summarize']
 
 
-def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
-                 ) -> Iterator[tuple[int, str, Any]]:
+def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...], *,
+                 balance_too: bool) -> Iterator[tuple[int, str, Any]]:
     """Every diagnostic a row can carry: ``(level, message, whether it does)``.
 
     The one table behind :func:`describe` (one row as Python ints, for ``/diagnostics``)
@@ -49,20 +52,34 @@ def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...]
         yield WARN, f'{name}: wrench holds NaN/Inf or absurd values', state == WRENCH_INVALID
     yield (WARN, 'support contact state unknown (its wrench is missing, stale or invalid): '
            'support polygon and margins undefined', flags & CONTACT_UNKNOWN != 0)
-    yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ok
-    yield (WARN, 'flight: the ground reaction is below 5 % of the weight: ground points '
-           'undefined', flags & FLIGHT != 0)
     yield (WARN, 'a hand/tool wrench is missing: model ZMP and FRI undefined',
            (flags & OTHERS_UNKNOWN != 0) & ok)
-    for name, bit in OUTSIDE.items():
-        yield WARN, f'{name} outside the support polygon', flags & bit != 0
+    # The model ZMP outside the polygon means model, sensors or estimates disagree.
+    yield WARN, 'zmp outside the support polygon', flags & ZMP_OUTSIDE != 0
+    if balance_too:  # analyze's summary counts the balance states as well
+        yield WARN, 'no support contact active', (flags & NO_SUPPORT != 0) & ok
+        yield (WARN, 'flight: the ground reaction is below 5 % of the weight: ground points '
+               'undefined', flags & FLIGHT != 0)
+        for name, bit in OUTSIDE.items():
+            if name != 'zmp':
+                yield WARN, f'{name} outside the support polygon', flags & bit != 0
 
 
-def describe(criteria: Criteria, i: int, contacts: tuple[str, ...]) -> list[tuple[int, str]]:
-    """The diagnostics of row ``i``: ``(level, message)`` pairs."""
+def describe(criteria: Criteria, i: int, contacts: tuple[str, ...], *,
+             balance_too: bool = True) -> list[tuple[int, str]]:
+    """The diagnostics of row ``i``: ``(level, message)`` pairs.
+
+    Args:
+        criteria: The rows.
+        i: The row.
+        contacts: Contact names.
+        balance_too: Also the balance messages (points outside, flight, no support);
+            the node reports those in its balance status (:func:`balance`) instead.
+    """
     out: list[tuple[int, str]] = []
     states = criteria.wrench_state[i].tolist()
-    for level, message, carried in _diagnostics(int(criteria.flags[i]), states, contacts):
+    for level, message, carried in _diagnostics(int(criteria.flags[i]), states, contacts,
+                                                balance_too=balance_too):
         if carried:
             point = message.split(' ', 1)[0]
             detail = ''
@@ -80,8 +97,46 @@ def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
     """
     counts: dict[str, int] = {}
     states = [criteria.wrench_state[:, k] for k in range(len(contacts))]
-    for level, message, carried in _diagnostics(criteria.flags, states, contacts):
+    for level, message, carried in _diagnostics(criteria.flags, states, contacts,
+                                                balance_too=True):
         n = int(np.count_nonzero(carried))
         if n and level < ERROR:
             counts[message] = n
     return counts
+
+
+#: The points whose leaving the polygon puts the robot at risk, and the one that, outside,
+#: means it is falling (the static criterion).
+AT_RISK = ('capture_point', 'zram', 'fri')
+FALLING = 'gcom'
+
+
+def balance(criteria: Criteria, i: int) -> tuple[int, str] | None:
+    """The robot's balance at row ``i``: ``(level, message)``, None when unknown.
+
+    * falling (ERROR): flight, no support contact, or the ground CoM outside the support
+      polygon;
+    * at risk (WARN): the capture point (a step is needed), the ZRAM point or the FRI
+      point (the stance foot rotates) outside;
+    * stable (OK): each point inside; the message gives the capture point's margin.
+    """
+    flags = int(criteria.flags[i])
+    if flags & (FAILED | CONTACT_UNKNOWN):
+        return None
+    if flags & FLIGHT:
+        return ERROR, 'falling: flight (no ground reaction)'
+    if flags & NO_SUPPORT:
+        return ERROR, 'falling: no support contact'
+    margins = criteria.margins[i]
+    gcom = float(margins[GROUND_POINTS.index(FALLING)])
+    if gcom < 0.0:
+        return ERROR, f'falling: gcom outside the support polygon by {-gcom * 1000:.0f} mm'
+    outside = [(name, float(margins[GROUND_POINTS.index(name)])) for name in AT_RISK]
+    outside = [(name, m) for name, m in outside if m < 0.0]
+    if outside:
+        return WARN, 'at risk: ' + '; '.join(
+            f'{name} outside the support polygon by {-m * 1000:.0f} mm' for name, m in outside)
+    cp = float(margins[GROUND_POINTS.index('capture_point')])
+    if np.isnan(cp):
+        return OK, 'stable'
+    return OK, f'stable: capture point {cp * 1000:.0f} mm inside'

@@ -7,16 +7,8 @@ import math
 import numpy as np
 
 
-class Differentiator:
-    """Backward difference followed by a first-order low-pass, for irregular sampling.
-
-    For a sample ``x_k`` at time ``t_k`` with ``dt = t_k - t_{k-1} > 0``:
-    ``d_k = (x_k - x_{k-1}) / dt``, ``y_k = y_{k-1} + alpha (d_k - y_{k-1})``,
-    ``alpha = dt / (tau + dt)``, ``tau = 1 / (2 pi f_c)`` (backward-Euler discretisation of
-    ``tau y' + y = d``). The estimate lags the true derivative by ``tau + dt / 2``: ``tau``
-    from the low-pass (exact for a ramp at any ``dt``) and half a step from the backward
-    difference. At 1 kHz with ``f_c = 50 Hz`` that is 3.18 + 0.5 = 3.7 ms (measured in
-    ``test_filters.py``).
+class _FirstOrder:
+    """The state shared by the filters below: a time constant and the last samples.
 
     Args:
         cutoff: Cut-off frequency ``f_c`` of the low-pass [Hz].
@@ -33,6 +25,22 @@ class Differentiator:
         """Forget the history (after a time jump)."""
         self._last = None
         self._estimate = None
+
+
+class Differentiator(_FirstOrder):
+    """Backward difference followed by a first-order low-pass, for irregular sampling.
+
+    For a sample ``x_k`` at time ``t_k`` with ``dt = t_k - t_{k-1} > 0``:
+    ``d_k = (x_k - x_{k-1}) / dt``, ``y_k = y_{k-1} + alpha (d_k - y_{k-1})``,
+    ``alpha = dt / (tau + dt)``, ``tau = 1 / (2 pi f_c)`` (backward-Euler discretisation of
+    ``tau y' + y = d``). The estimate lags the true derivative by ``tau + dt / 2``: ``tau``
+    from the low-pass (exact for a ramp at any ``dt``) and half a step from the backward
+    difference. At 1 kHz with ``f_c = 50 Hz`` that is 3.18 + 0.5 = 3.7 ms (measured in
+    ``test_filters.py``).
+
+    Args:
+        cutoff: Cut-off frequency ``f_c`` of the low-pass [Hz].
+    """
 
     def update(self, x: np.ndarray, dt: float) -> np.ndarray | None:
         """Add a sample and return the derivative estimate.
@@ -60,7 +68,7 @@ class Differentiator:
         return self._estimate
 
 
-class MatchedLowPass:
+class MatchedLowPass(_FirstOrder):
     """The :class:`Differentiator`'s delay for a signal that is not differentiated.
 
     ``y_k = y_{k-1} + alpha ((x_k + x_{k-1}) / 2 - y_{k-1})``, ``alpha = dt / (tau + dt)``:
@@ -72,18 +80,6 @@ class MatchedLowPass:
     Args:
         cutoff: Cut-off frequency ``f_c`` of the low-pass [Hz], as the differentiator's.
     """
-
-    def __init__(self, cutoff: float) -> None:
-        if not cutoff > 0.0:
-            raise ValueError(f'cutoff must be positive [Hz], got {cutoff}')
-        self.tau = 1.0 / (2.0 * math.pi * cutoff)
-        self._last: np.ndarray | None = None
-        self._estimate: np.ndarray | None = None
-
-    def reset(self) -> None:
-        """Forget the history."""
-        self._last = None
-        self._estimate = None
 
     def update(self, x: np.ndarray, dt: float) -> np.ndarray:
         """Add a sample ``x`` taken ``dt`` [s] after the previous one; the filtered value."""

@@ -86,6 +86,8 @@ class RobotModel:
         if parser:  # warnings about a model that loaded: pass them on
             print('\n'.join(parser), file=sys.stderr)
         self.data = self.model.createData()
+        #: The URDF's text (for ``/robot_description`` in output bags).
+        self.urdf = Path(text).read_text() if from_file else text
         self.mass = float(sum(inertia.mass for inertia in self.model.inertias))
         if self.mass <= 0.0:
             raise ModelError('URDF has no mass: every link inertial is zero')

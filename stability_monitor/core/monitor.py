@@ -120,7 +120,29 @@ class StabilityMonitor:
 
     def new_batch(self, capacity: int) -> MeasuredBatch:
         """An empty batch sized for this robot."""
-        return MeasuredBatch(capacity, len(self.contacts), max(self.max_sole_vertices, 1))
+        return MeasuredBatch(capacity, len(self.contacts), max(self.max_sole_vertices, 1),
+                             self.model.nq)
+
+    def set_params(self, params: Params) -> None:
+        """Take new values of the runtime parameters (thresholds, timeouts, cut-off).
+
+        ``params`` must differ from the current ones only in parameters marked
+        ``runtime`` in :data:`.params.PARAMETERS`; filter and contact states are kept.
+        """
+        self.params = params
+        for contact, contact_params in zip(self.contacts, params.contacts, strict=True):
+            contact.params = contact_params
+            contact.detector.threshold = contact_params.contact_force_threshold
+            contact.detector.release = (contact_params.contact_force_threshold
+                                        * params.contact_release_ratio)
+        self.friction_coefficients = np.array([c.friction_coefficient
+                                               for c in params.contacts])
+        tau = 1.0 / (2.0 * np.pi * params.acceleration_cutoff)
+        for smoother in (self._velocity_filter, self._acceleration_filter,
+                         self._contact_filter, self._odometry_base.filter):
+            smoother.tau = tau
+        self._odometry_base.timeout_ns = round(params.odometry_timeout * 1e9)
+        self._gap_ns = round(params.joint_state_timeout * 1e9)
 
     # ----------------------------------------------------------------- state handling
     def reset(self) -> None:
@@ -348,6 +370,7 @@ class StabilityMonitor:
             pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
             batch.dhg[i] = data.dhg.vector
         batch.stamp_ns[i] = stamp
+        batch.q[i] = q
         batch.flags[i] = flags
         batch.active[i] = active
         batch.wrench_state[i] = wrench_state

@@ -41,6 +41,16 @@ BASE_SOURCES = ('odometry', 'stance_foot')
 VELOCITY_SOURCES = ('auto', 'message', 'differentiate')
 TWIST_FRAMES = ('child', 'world')
 
+#: rclpy's own parameters: accepted in a parameter file, not the monitor's to validate.
+ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+ROS_PARAMETER_PREFIXES = ('qos_overrides.',)
+
+
+def is_ros_parameter(key: str) -> bool:
+    """Whether ``key`` belongs to rclpy (``use_sim_time``, ``qos_overrides.*``, ...)."""
+    return key in ROS_PARAMETERS or key.startswith(ROS_PARAMETER_PREFIXES)
+
+
 #: The default of a key every contact must set.
 REQUIRED: Any = object()
 
@@ -60,6 +70,8 @@ class Parameter:
             type, raising :class:`ConfigError` naming the key.
         to_flat: The stored value back to its file form (default: as stored).
         node_only: Used by the live node only (``analyze`` accepts and ignores it).
+        runtime: The node accepts a new value while running (``ros2 param set``); the
+            others define the model and are read-only.
     """
 
     key: str
@@ -69,6 +81,7 @@ class Parameter:
     check: Any = None
     to_flat: Any = None
     node_only: bool = False
+    runtime: bool = False
 
     @property
     def attribute(self) -> str:
@@ -97,29 +110,30 @@ PARAMETERS: tuple[Parameter, ...] = (
               'contact names; each has the `<c>.` keys below'),
     Parameter('wrench_timeout', float, 0.02,
               'a wrench stamped further than this from the joint state counts as missing '
-              '[s]', positive),
+              '[s]', positive, runtime=True),
     Parameter('odometry_timeout', float, 0.05,
               'odometry stamped further than this from the joint state counts as missing; '
               'a longer gap between odometry messages restarts the base filter [s]',
-              positive),
+              positive, runtime=True),
     Parameter('sync_timeout', float, 0.002,
-              'longest a joint state waits for the inputs of its cycle [s]', positive),
+              'longest a joint state waits for the inputs of its cycle [s]', positive,
+              runtime=True),
     Parameter('joint_state_timeout', float, 0.1,
               'joints of another `joint_states` publisher are used up to this age; a '
-              'longer gap between joint states restarts the filters [s]', positive),
+              'longer gap between joint states restarts the filters [s]', positive, runtime=True),
     Parameter('joint_states_topic', str, 'joint_states', '`sensor_msgs/JointState` input'),
     Parameter('velocity_source', str, 'auto',
               '`auto`, `message` or `differentiate` joint velocities',
               choice(VELOCITY_SOURCES)),
     Parameter('acceleration_cutoff', float, 50.0,
-              'low-pass cut-off of differentiated velocities [Hz]', positive),
+              'low-pass cut-off of differentiated velocities [Hz]', positive, runtime=True),
     Parameter('contact_release_ratio', float, 0.6,
               'hysteresis: a contact is released below this fraction of its threshold',
-              at_most_one),
+              at_most_one, runtime=True),
     Parameter('publish_every', int, 1, 'node: publish one sample in N', at_least_one,
-              node_only=True),
+              node_only=True, runtime=True),
     Parameter('markers_rate', float, 20.0, 'node: rate of `~/markers` [Hz] (0: off)',
-              not_negative, node_only=True),
+              not_negative, node_only=True, runtime=True),
 )
 
 #: The keys of each contact ``<c>``.
@@ -132,13 +146,13 @@ CONTACT_PARAMETERS: tuple[Parameter, ...] = (
               '`x1, y1, x2, y2, …` in `<c>.frame`, convex [m]', sole_polygon,
               flat_vertices),
     Parameter('contact_force_threshold', float, 30.0,
-              'normal force that makes the contact active [N]', positive),
+              'normal force that makes the contact active [N]', positive, runtime=True),
     Parameter('support', bool, True,
               '`false`: a hand or tool contact, counted in `R` and `Hdot_G`, not in the '
               'support polygon'),
     Parameter('friction_coefficient', float, 0.7,
               'Coulomb friction coefficient of the contact, for `~/<c>/friction`',
-              positive),
+              positive, runtime=True),
 )
 
 
@@ -272,11 +286,11 @@ def markdown_table() -> str:
         return f'`{value}`' if value != '' else '`""`'
     lines = ['| parameter | default | meaning |', '|---|---|---|']
     for parameter in PARAMETERS:
-        lines.append(f'| `{parameter.key}` | {shown(parameter.default)} | '
-                     f'{parameter.description} |')
+        lines.append(f'| `{parameter.key}`{" ⟳" if parameter.runtime else ""} | '
+                     f'{shown(parameter.default)} | {parameter.description} |')
     for parameter in CONTACT_PARAMETERS:
-        lines.append(f'| `<c>.{parameter.key}` | {shown(parameter.default)} | '
-                     f'{parameter.description} |')
+        lines.append(f'| `<c>.{parameter.key}`{" ⟳" if parameter.runtime else ""} | '
+                     f'{shown(parameter.default)} | {parameter.description} |')
     return '\n'.join(lines)
 
 
@@ -312,6 +326,7 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
     for name in names:
         if '.' in name or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', name):
             raise ConfigError(f"parameter 'contacts': {name!r} is not a valid parameter name")
+    flat = {key: value for key, value in flat.items() if not is_ros_parameter(key)}
     valid = [p.key for p in PARAMETERS] + [f'{n}.{p.key}' for n in names
                                            for p in CONTACT_PARAMETERS]
     for key in flat:

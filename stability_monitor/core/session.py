@@ -28,7 +28,6 @@ joint-state period:
 
 from __future__ import annotations
 
-import itertools
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,13 +38,9 @@ from .criteria import Criteria
 from .errors import InputError
 from .flags import ERROR, WARN
 from .monitor import StabilityMonitor
+from .params import Params
 from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
-
-#: Messages kept per input for pairing (at 1 kHz, 64 ms).
-HISTORY = 64
-
-#: An input whose stamps go back by more than this restarts its history (a bag loop) [ns].
-MAX_REORDER_NS = 10_000_000
+from .streams import MAX_REORDER_NS, Stream
 
 #: Half a joint-state period until the period is known (1 kHz) [ns].
 DEFAULT_TOLERANCE_NS = 500_000
@@ -64,120 +59,7 @@ Reporter = Callable[[str, str, int], None]
 #: arrival (log) time of each row's joint state.
 Sink = Callable[[Criteria, list[int]], None]
 
-Message = JointStateSample | WrenchSample | OdometrySample
 _NONE: frozenset[str] = frozenset()
-
-
-class _Stream:
-    """Recent messages of one input in stamp order, with its period estimated from them.
-
-    Args:
-        timeout_ns: A message further than this from a joint state is not used for it,
-            and an input silent for longer is not waited for [ns].
-    """
-
-    __slots__ = ('_diffs', 'history', 'jitter', 'last', 'period', 'timeout')
-
-    def __init__(self, timeout_ns: int) -> None:
-        self.timeout = timeout_ns
-        self.history: deque[tuple[int, Message]] = deque(maxlen=HISTORY)
-        self._diffs: deque[int] = deque(maxlen=7)
-        self.last: int | None = None  # newest stamp
-        self.period: int | None = None  # median stamp difference [ns]
-        self.jitter = 0  # spread of the recent stamp differences [ns]
-
-    def clear(self) -> None:
-        """Forget the messages (the period, a property of the publisher, is kept)."""
-        self.history.clear()
-        self.last = None
-
-    def add(self, stamp: int, message: Message) -> None:
-        last = self.last
-        history = self.history
-        if last is not None and stamp < last - MAX_REORDER_NS:  # back in time: start again
-            self.clear()
-            last = None
-        if last is None or stamp >= last:
-            if last is not None and stamp > last:
-                self._diffs.append(stamp - last)
-                self._estimate()
-            history.append((stamp, message))
-            self.last = stamp
-            return
-        # A late message (reordered in transport): into its place, so the history stays
-        # in stamp order, and the period from the history (the arrival order lied).
-        k = len(history)
-        while k > 0 and history[k - 1][0] > stamp:
-            k -= 1
-        if len(history) == history.maxlen:
-            if k == 0:
-                return  # older than everything kept
-            history.popleft()
-            k -= 1
-        history.insert(k, (stamp, message))
-        stamps = [entry[0] for entry in list(history)[-(self._diffs.maxlen or 7) - 1:]]
-        self._diffs.clear()
-        self._diffs.extend(b - a for a, b in itertools.pairwise(stamps) if b > a)
-        if self._diffs:
-            self._estimate()
-
-    def _estimate(self) -> None:
-        """Period (median difference) and jitter from the recent stamp differences."""
-        ordered = sorted(self._diffs)
-        period = ordered[len(ordered) // 2]
-        self.period = period
-        # The spread of the differences near the period (a dropout's gap is not jitter),
-        # at most half a period.
-        regular = [d for d in ordered if period // 2 <= d <= period + period // 2]
-        self.jitter = min(regular[-1] - regular[0], period // 2)
-
-    def complete(self, t: int, tol: int) -> bool:
-        """Whether nothing more is expected from this input for a joint state at ``t``.
-
-        Complete when a message stamped at or after ``t`` is there (and none is missing
-        just before it), when the input's next
-        message is predicted after ``t + tol`` (its last stamp plus its period, less its
-        jitter), or when it has been silent for longer than its timeout. An input not seen
-        yet (start, after a time jump) is waited for: its first message may be on its way.
-        """
-        last = self.last
-        if last is None:
-            return False
-        period = self.period
-        if last >= t:
-            if period is None:
-                return True
-            # Unless a message just before t is missing while a later one has come (two
-            # messages of this input swapped in transport): the first at or after t and
-            # the one before it must be about a period apart.
-            after = last
-            for stamp, _ in reversed(self.history):
-                if stamp < t:
-                    return after - stamp <= period + self.jitter + period // 2
-                after = stamp
-            return True
-        if t - last > self.timeout:
-            return True
-        return period is not None and last + period - self.jitter > t + tol
-
-    def nearest(self, t: int, tol: int) -> Message | None:
-        """The message nearest to ``t`` stamped at most ``t + tol``, within the timeout.
-
-        On equal distances the later one. The history is in stamp order: the scan stops
-        at the first message stamped at or before ``t``.
-        """
-        best: Message | None = None
-        best_gap = self.timeout + 1
-        newest = t + tol
-        for stamp, message in reversed(self.history):
-            if stamp > newest:
-                continue
-            gap = t - stamp if stamp <= t else stamp - t
-            if gap < best_gap:
-                best, best_gap = message, gap
-            if stamp <= t:
-                break
-        return best
 
 
 @dataclass
@@ -221,12 +103,12 @@ class InputSession:
         self._arrivals: list[int] = []
         self._sync_ns = round(params.sync_timeout * 1e9)
         self._joint_timeout_ns = round(params.joint_state_timeout * 1e9)
-        self._wrenches = {c.name: _Stream(round(params.wrench_timeout * 1e9))
+        self._wrenches = {c.name: Stream(round(params.wrench_timeout * 1e9))
                           for c in params.contacts}
-        self._odometry = _Stream(round(params.odometry_timeout * 1e9))
+        self._odometry = Stream(round(params.odometry_timeout * 1e9))
         self._uses_odometry = params.base.source == 'odometry'
-        self._joints = _Stream(self._joint_timeout_ns)  # the samples' own stamps
-        self._groups: dict[frozenset[str], _Stream] = {}  # other joint_states publishers
+        self._joints = Stream(self._joint_timeout_ns)  # the samples' own stamps
+        self._groups: dict[frozenset[str], Stream] = {}  # other joint_states publishers
         self._model_joints = frozenset(monitor.robot.joint_names)
         self._key_joints = monitor.key_joints
         self._pending: deque[_Pending] = deque()
@@ -278,7 +160,7 @@ class InputSession:
                     self._report('joint_states dropped', f'more than {MAX_GROUPS} '
                                  'different joint sets without the leg joints', WARN)
                     return
-                group = self._groups[key] = _Stream(self._joint_timeout_ns)
+                group = self._groups[key] = Stream(self._joint_timeout_ns)
             group.add(joints.stamp_ns, joints)
             self._release(now_ns)
             return
@@ -432,6 +314,18 @@ class InputSession:
         self._arrivals.append(pending.arrival)
         if batch.size == batch.capacity:
             self.flush()
+
+    def set_params(self, params: Params) -> None:
+        """Take new values of the runtime parameters (see :meth:`StabilityMonitor.set_params`)."""
+        self.monitor.set_params(params)
+        self.params = params
+        self._sync_ns = round(params.sync_timeout * 1e9)
+        self._joint_timeout_ns = round(params.joint_state_timeout * 1e9)
+        for contact in params.contacts:
+            self._wrenches[contact.name].timeout = round(params.wrench_timeout * 1e9)
+        self._odometry.timeout = round(params.odometry_timeout * 1e9)
+        for stream in (self._joints, *self._groups.values()):
+            stream.timeout = self._joint_timeout_ns
 
     def reset(self) -> None:
         """Forget the monitor's filters and contact states and every input's history."""

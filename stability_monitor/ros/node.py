@@ -13,14 +13,14 @@ import array
 import math
 import sys
 import time
-import traceback
 from collections.abc import Sequence
+from copy import copy
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import (
     PointStamped,
     PolygonStamped,
@@ -28,11 +28,14 @@ from geometry_msgs.msg import (
     WrenchStamped,
 )
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ..core import (
@@ -42,11 +45,22 @@ from ..core import (
     StabilityMonitorError,
 )
 from ..core.criteria import Criteria
-from ..core.diagnostics import describe
+from ..core.diagnostics import balance, describe
+from ..core.errors import ConfigError
 from ..core.flags import ERROR, OK, WARN
-from ..core.params import NODE_NAME, Params, as_flat, description, params_from_flat, resolve_path
+from ..core.params import (
+    NODE_NAME,
+    Params,
+    as_flat,
+    description,
+    is_ros_parameter,
+    parameter_of,
+    params_from_flat,
+    resolve_path,
+)
 from ..io.cdr import CdrError, StampedEncoder
 from ..io.decode import InputDecoder
+from ..io.scene import markers
 from ..outputs import (
     POINT,
     POLYGON_TOPIC,
@@ -56,11 +70,18 @@ from ..outputs import (
     stream_values,
     streams,
 )
-from .markers import markers
 from .qos import LATCHED_QOS, SENSOR_QOS, STREAM_QOS
+from .spinner import spin_monitor
+from .status import HeldStatus, diagnostics_array
 
-#: rclpy's own parameters, not ours.
-_ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+#: QoS overrides (``qos_overrides./topic.publisher.reliability`` ...) apply to every
+#: endpoint, as ROS users expect from a parameter file. rclpy writes an override into the
+#: profile it is given: each endpoint gets its own copy of the shared profiles.
+_OVERRIDABLE = QoSOverridingOptions.with_default_policies()
+
+#: How often /diagnostics is checked for a level change to publish [s]; it is published
+#: at least every second.
+DIAGNOSTICS_PERIOD = 0.2
 
 #: Most joint-state samples whose criteria are computed together when the node is behind.
 MAX_BATCH = 32
@@ -91,13 +112,19 @@ class StabilityMonitorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         overrides = {name: _plain(p.value) for name, p in self._parameter_overrides.items()
-                     if name not in _ROS_PARAMETERS and not name.startswith('qos_overrides.')}
+                     if not is_ros_parameter(name)}
         self.params: Params = params_from_flat(overrides)
         for name, value in as_flat(self.params).items():
-            descriptor = ParameterDescriptor(description=description(name), read_only=True)
+            entry = parameter_of(name)
+            runtime = entry is not None and entry.runtime
+            descriptor = ParameterDescriptor(
+                description=description(name) + ('' if runtime else
+                                                  ' (defines the model: restart to change)'),
+                read_only=not runtime)
             self.declare_parameter(name, value, descriptor, ignore_override=True)
-        markers_rate = self.params.markers_rate
-        self.markers_period_ns = round(1e9 / markers_rate) if markers_rate > 0 else 0
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.markers_period_ns = self._markers_period(self.params)
+        self.clock = time.monotonic  # of the diagnostics (replaceable in tests)
         self.monitor: StabilityMonitor | None = None
         self.session: InputSession | None = None
         self._decoder = InputDecoder()
@@ -107,17 +134,22 @@ class StabilityMonitorNode(Node):
         self._published = 0  # of those, published (publish_every)
         self.activity = False
         self._errors: dict[str, int] = {}
-        self._status: tuple[int, str] = (WARN, 'waiting for the robot description')
+        self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
+        self.balance_status = HeldStatus(OK, 'unknown: no sample yet', merge=False)
+        self._last_diagnostics = -math.inf
         self._last_markers = 0
         self._last_log: dict[str, float] = {}
         params = self.params
 
         types = {POINT: PointStamped, VECTOR: Vector3Stamped, WRENCH: WrenchStamped}
-        self._outputs = [(stream, self.create_publisher(types[stream.msgtype],
-                                                        f'~/{stream.topic}', STREAM_QOS))
-                         for stream in streams([c.name for c in params.contacts])]
+        self._outputs = [(stream, self.create_publisher(
+            types[stream.msgtype], f'~/{stream.topic}', copy(STREAM_QOS),
+            qos_overriding_options=_OVERRIDABLE))
+            for stream in streams([c.name for c in params.contacts])]
         self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
-                                                  STREAM_QOS)
+                                                  copy(STREAM_QOS),
+                                                  qos_overriding_options=_OVERRIDABLE)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
@@ -128,7 +160,7 @@ class StabilityMonitorNode(Node):
                                      LATCHED_QOS)
             self.get_logger().info('waiting for the URDF on robot_description')
         self._last_arrival: float | None = None  # time.monotonic() of the last joint state
-        self.create_timer(1.0, self._on_diagnostics_timer)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._on_diagnostics_timer)
 
     # ------------------------------------------------------------------ set-up
     @staticmethod
@@ -138,7 +170,12 @@ class StabilityMonitorNode(Node):
         if path.is_absolute() or path.exists():
             return path
         from ..resources import share_path
-        return resolve_path(value, relative_to=share_path('config'))
+        try:
+            return resolve_path(value, relative_to=share_path('config'))
+        except FileNotFoundError as err:
+            raise ConfigError(f'robot_description_file {value!r} not found (relative paths '
+                              "are tried against the working folder and the package's "
+                              f'config folder): {err}') from err
 
     def _start(self, robot: RobotModel) -> None:
         """Build the monitor, then subscribe to the inputs.
@@ -161,16 +198,19 @@ class StabilityMonitorNode(Node):
                                     capacity=MAX_BATCH, backlog_grace=BACKLOG_GRACE)
         if params.base.source == 'odometry':
             self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
-                                     SENSOR_QOS, raw=True)
+                                     copy(SENSOR_QOS), raw=True,
+                                     qos_overriding_options=_OVERRIDABLE)
         for contact in params.contacts:
             self.create_subscription(
                 WrenchStamped, contact.wrench_topic,
-                lambda raw, name=contact.name: self._on_wrench(name, raw), SENSOR_QOS,
-                raw=True)
+                lambda raw, name=contact.name: self._on_wrench(name, raw), copy(SENSOR_QOS),
+                raw=True, qos_overriding_options=_OVERRIDABLE)
         # joint_states last: once it is matched, everything a sample needs is.
         self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
-                                 SENSOR_QOS, raw=True)
-        self._status = (WARN, f'waiting for {params.joint_states_topic}')
+                                 copy(SENSOR_QOS), raw=True,
+                                 qos_overriding_options=_OVERRIDABLE)
+        self.inputs_status.level = WARN  # not held: a start, not a problem
+        self.inputs_status.message = f'waiting for {params.joint_states_topic}'
         self.get_logger().info(
             f'monitoring {len(robot.joint_names)} joints, {robot.mass:.1f} kg, contacts '
             f'{", ".join(self.monitor.contact_names)}')
@@ -179,8 +219,8 @@ class StabilityMonitorNode(Node):
         try:
             self._start(RobotModel(msg.data))
         except StabilityMonitorError as err:
-            self._status = (ERROR, f'robot_description rejected: {err}')
-            self.get_logger().error(self._status[1])
+            self.inputs_status.set(ERROR, f'robot_description rejected: {err}', self.clock())
+            self.get_logger().error(self.inputs_status.message)
 
     # ------------------------------------------------------------------ inputs
     def _throttled(self, key: str, text: str, period: float = 2.0) -> None:
@@ -198,8 +238,7 @@ class StabilityMonitorNode(Node):
         """
         self._errors[category] = self._errors.get(category, 0) + 1
         self._throttled(category, f'{category}: {detail} ({self._errors[category]} so far)')
-        if self._status[0] <= level:
-            self._set_status((level, f'{category}: {detail}'))
+        self.inputs_status.set(level, f'{category}: {detail}', self.clock())
 
     def _decoded(self, decode: Any, raw: bytes, category: str) -> Any:
         """``decode(raw)``, or None (counted under ``category``) when it cannot be read."""
@@ -266,9 +305,15 @@ class StabilityMonitorNode(Node):
         if keep:
             self._publish(criteria, keep)
             self._published += len(keep)
-            diagnostics = describe(criteria, keep[-1], monitor.contact_names)
+            row = keep[-1]
+            now = self.clock()
+            diagnostics = describe(criteria, row, monitor.contact_names, balance_too=False)
             level = max((lvl for lvl, _ in diagnostics), default=OK)
-            self._set_status((level, '; '.join(m for _, m in diagnostics) or 'running'))
+            self.inputs_status.set(level, '; '.join(m for _, m in diagnostics) or 'running',
+                                   now)
+            state = balance(criteria, row)
+            if state is not None:
+                self.balance_status.set(*state, now)
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
@@ -289,74 +334,82 @@ class StabilityMonitorNode(Node):
                 self._markers_pub.publish(markers(criteria, row, points,
                                                   self.params.world_frame))
 
-    def _set_status(self, status: tuple[int, str]) -> None:
-        changed = status[0] != self._status[0]
-        self._status = status
-        if changed:
-            self._publish_diagnostics()
+    # ------------------------------------------------------------------ services
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        """``~/reset``: forget filters, contact states and input histories."""
+        if self.session is None:
+            response.success = False
+            response.message = 'no robot model yet (waiting for robot_description)'
+            return response
+        self.session.flush()
+        self.session.reset()
+        response.success = True
+        response.message = 'filters, contact states and input histories cleared'
+        self.get_logger().info(f'~/reset: {response.message}')
+        return response
 
+    @staticmethod
+    def _markers_period(params: Params) -> int:
+        return round(1e9 / params.markers_rate) if params.markers_rate > 0 else 0
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Runtime changes, validated by the rules of the start (the reason on refusal)."""
+        flat = as_flat(self.params)
+        for parameter in parameters:
+            if is_ros_parameter(parameter.name):
+                continue
+            entry = parameter_of(parameter.name)
+            if parameter.name not in flat or entry is None:
+                return SetParametersResult(successful=False,
+                                           reason=f'unknown parameter {parameter.name!r}')
+            if not entry.runtime:
+                return SetParametersResult(
+                    successful=False, reason=f'parameter {parameter.name!r} defines the '
+                    'model: restart the node to change it')
+            flat[parameter.name] = _plain(parameter.value)
+        try:
+            params = params_from_flat(flat)
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.params = params
+        self.markers_period_ns = self._markers_period(params)
+        if self.session is not None:
+            self.session.flush()
+            self.session.set_params(params)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ diagnostics
     def _on_diagnostics_timer(self) -> None:
-        """1 Hz: say so when joint states stopped coming (the last status would be stale)."""
+        """Publish when a level changed (paced) or once a second.
+
+        Also say so when joint states stopped coming (the last status would be stale).
+        """
+        now = self.clock()
         if self._last_arrival is not None:
             silent = time.monotonic() - self._last_arrival
             if silent > INPUT_SILENCE:
-                self._status = (WARN, f'no joint_states for {silent:.1f} s: nothing to '
-                                'monitor (outputs stopped)')
-        self._publish_diagnostics()
+                self.inputs_status.set(WARN, f'no joint_states for {silent:.1f} s: nothing '
+                                       'to monitor (outputs stopped)', now)
+        statuses = (self.inputs_status, self.balance_status)
+        if any(s.due(now) for s in statuses) or now - self._last_diagnostics >= 1.0:
+            self._publish_diagnostics(now)
 
-    def _publish_diagnostics(self) -> None:
-        level, message = self._status
-        status = DiagnosticStatus(
-            level=bytes([level]), name=f'{self.get_name()}: stability',
-            message=message[:500], hardware_id=self.get_name())
-        status.values = [
-            KeyValue(key='joint_states_received', value=str(self._arrived)),
-            KeyValue(key='samples_measured',
-                     value=str(0 if self.session is None else self.session.measured)),
-            KeyValue(key='samples_published', value=str(self._published)),
-            KeyValue(key='sync_timeouts',
-                     value=str(0 if self.session is None else self.session.timed_out)),
-            *(KeyValue(key=f'problem: {k}', value=str(v))
-              for k, v in sorted(self._errors.items(), key=lambda kv: -kv[1])[:10]),
-        ]
-        array_msg = DiagnosticArray(status=[status])
-        array_msg.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(array_msg)
-
-
-def spin(node: StabilityMonitorNode) -> None:
-    """Spin with the events executor until the context shuts down, batching when behind.
-
-    A ``spin_once`` loop (``EventsExecutor.spin()`` is broken in rclpy 7.1.6). Each joint
-    state is measured once the inputs of its cycle have come, or when the executor is
-    idle past its ``sync_timeout``; the criteria of the measured samples are computed and
-    published as soon as no input is waiting, so a node that keeps up publishes every
-    sample alone, and one that falls behind catches up by computing several together
-    (up to :data:`MAX_BATCH`; the results do not depend on the grouping).
-    """
-    from rclpy.experimental import EventsExecutor
-
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
-    failures = 0
-    try:
-        while node.context.ok():
-            node.activity = False
-            try:
-                executor.spin_once(timeout_sec=node.wait_time())
-                if not node.activity:  # idle: what still waits has waited its time
-                    node.poll()
-                if node.pending and not node.activity:
-                    node.flush()
-            except (KeyboardInterrupt, ExternalShutdownException):
-                raise
-            except Exception:  # a bug must not stop the monitor: report it and go on
-                failures += 1
-                if failures <= 3 or failures % 1000 == 0:
-                    node.get_logger().error(f'internal error #{failures}:\n'
-                                            f'{traceback.format_exc()}')
-    finally:
-        executor.shutdown()
+    def _publish_diagnostics(self, now: float) -> None:
+        session = self.session
+        counters = {'joint_states_received': self._arrived,
+                    'samples_measured': 0 if session is None else session.measured,
+                    'samples_published': self._published,
+                    'sync_timeouts': 0 if session is None else session.timed_out,
+                    **{f'problem: {k}': v for k, v in sorted(
+                        self._errors.items(), key=lambda kv: -kv[1])[:10]}}
+        message = diagnostics_array(self.get_name(), self.inputs_status,
+                                    self.balance_status, counters)
+        message.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(message)
+        for status in (self.inputs_status, self.balance_status):
+            status.published(now)
+        self._last_diagnostics = now
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -365,7 +418,7 @@ def main(args: Sequence[str] | None = None) -> int:
     node = None
     try:
         node = StabilityMonitorNode()
-        spin(node)
+        spin_monitor(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StabilityMonitorError as err:
@@ -378,7 +431,7 @@ def main(args: Sequence[str] | None = None) -> int:
     return 0
 
 
-__all__ = ['StabilityMonitorNode', 'main', 'spin']
+__all__ = ['StabilityMonitorNode', 'main']
 
 
 if __name__ == '__main__':

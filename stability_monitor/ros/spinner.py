@@ -1,9 +1,12 @@
-"""Spin a node's events executor in a background thread."""
+"""Spinning: the monitor node's loop, and any node in a background thread."""
 
 from __future__ import annotations
 
 import threading
+import traceback
+from typing import Any
 
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
@@ -33,3 +36,36 @@ class BackgroundSpinner:
         self._running = False
         self._thread.join(timeout=5)
         self.executor.shutdown()
+
+
+def spin_monitor(node: Any) -> None:
+    """Spin with the events executor until the context shuts down, batching when behind.
+
+    A ``spin_once`` loop (``EventsExecutor.spin()`` is broken in rclpy 7.1.6). Each joint
+    state is measured once the inputs of its cycle have come, or when the executor is
+    idle past its ``sync_timeout``; the criteria of the measured samples are computed and
+    published as soon as no input is waiting, so a node that keeps up publishes every
+    sample alone, and one that falls behind catches up by computing several together
+    (up to the node's batch; the results do not depend on the grouping).
+    """
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    failures = 0
+    try:
+        while node.context.ok():
+            node.activity = False
+            try:
+                executor.spin_once(timeout_sec=node.wait_time())
+                if not node.activity:  # idle: what still waits has waited its time
+                    node.poll()
+                if node.pending and not node.activity:
+                    node.flush()
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception:  # a bug must not stop the monitor: report it and go on
+                failures += 1
+                if failures <= 3 or failures % 1000 == 0:
+                    node.get_logger().error(f'internal error #{failures}:\n'
+                                            f'{traceback.format_exc()}')
+    finally:
+        executor.shutdown()

@@ -188,15 +188,17 @@ def run(sim: HumanoidSim, scenario: Scenario, params: Params, *, rate: float = 1
         sim.step(command.targets)
 
 
+def input_topics(params: Params) -> dict[str, tuple[str, str]]:
+    """``(topic, type)`` of the inputs, by :attr:`Sent.kind` (wrenches by contact)."""
+    return {'joints': (absolute(params.joint_states_topic), JOINT_STATE),
+            'odometry': (absolute(params.base.odometry_topic), ODOMETRY),
+            **{c.name: (absolute(c.wrench_topic), WRENCH_STAMPED) for c in params.contacts}}
+
+
 def connections(writer: Writer, params: Params) -> dict[str, Any]:
     """The bag connections of the inputs, by :attr:`Sent.kind` (wrenches by contact)."""
-    return {
-        'joints': writer.add_connection(absolute(params.joint_states_topic), JOINT_STATE,
-                                        typestore=TYPESTORE),
-        'odometry': writer.add_connection(absolute(params.base.odometry_topic), ODOMETRY,
-                                          typestore=TYPESTORE),
-        **{c.name: writer.add_connection(absolute(c.wrench_topic), WRENCH_STAMPED,
-                                         typestore=TYPESTORE) for c in params.contacts}}
+    return {key: writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+            for key, (topic, msgtype) in input_topics(params).items()}
 
 
 def record(sim: HumanoidSim, scenario: Scenario, path: Path, params: Params, *,

@@ -1,0 +1,205 @@
+"""What a ROS 2 user does on day one: parameters by file and ``-p``, rclpy's own parameters,
+QoS overrides, runtime changes, ``~/reset``, and ``/diagnostics`` that does not flap."""
+
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+from helpers import PARAMS
+from ros_helpers import new_domain, ros_env
+from stability_monitor.core import load_params
+from stability_monitor.io import messages
+from stability_monitor.sim.humanoid import STANDING
+
+pytestmark = pytest.mark.ros
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class _Recorder:
+    """Stands in for a publisher."""
+
+    def __init__(self) -> None:
+        self.published: list[object] = []
+
+    def publish(self, message: object) -> None:
+        self.published.append(message)
+
+
+@pytest.fixture
+def make_node():
+    import rclpy
+
+    from stability_monitor.ros.node import StabilityMonitorNode
+
+    domain = new_domain()
+    os.environ.update({k: v for k, v in ros_env(domain).items() if k.startswith('ROS_')})
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    nodes = []
+
+    def make(*args: str) -> StabilityMonitorNode:
+        node = StabilityMonitorNode(context=context, cli_args=['--ros-args', *args])
+        node.clock = _Clock()
+        nodes.append(node)
+        return node
+    yield make
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def _cycle(node, k: int, *, friction: float = 0.0) -> None:
+    """One standing cycle through the node's handlers (a tangential force ``friction``
+    times the normal force on the left foot)."""
+    robot = node.monitor.robot
+    stamp = 1_000_000_000 + k * 1_000_000
+    names = robot.joint_names
+    normal = robot.mass * 9.81 / 2
+    for side, tangential in (('left', friction * normal), ('right', 0.0)):
+        node._on_wrench(f'{side}_foot', messages.wrench_stamped(
+            stamp, f'{side}_sole_link', np.array([tangential, 0.0, normal]), np.zeros(3)))
+    node._on_odometry(messages.odometry(stamp, 'world', 'base_link',
+                                        np.array([0.0, 0.0, 0.8]),
+                                        np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                                        np.zeros(3)))
+    node._on_joints(messages.joint_state(stamp, names,
+                                         np.array([STANDING.get(n, 0.0) for n in names]),
+                                         np.zeros(len(names))))
+    node.flush()
+
+
+def _published_friction(node, recorder: _Recorder) -> float:
+    """The friction margin of the left foot in the last published friction message."""
+    from stability_monitor.io.cdr import decode_triple
+
+    return float(decode_triple(recorder.published[-1])[2])
+
+
+def test_parameters_from_the_command_line_and_rclpy_own(make_node, tmp_path: Path) -> None:
+    """``-p markers_rate:=5.0`` is accepted; a parameter file with ``use_sim_time`` and
+    ``qos_overrides`` is accepted by the node (the override applies to its publisher) and
+    by ``analyze``'s loader (which ignores both)."""
+    node = make_node('--params-file', str(PARAMS), '-p', 'markers_rate:=5.0')
+    assert node.params.markers_rate == 5.0
+    assert node.markers_period_ns == 200_000_000
+    document = yaml.safe_load(PARAMS.read_text())
+    section = document['stability_monitor']['ros__parameters']
+    section['robot_description_file'] = str(Path(load_params(PARAMS).robot_description_file))
+    section['use_sim_time'] = True
+    section['qos_overrides'] = {'/stability_monitor/com': {'publisher': {
+        'reliability': 'best_effort', 'depth': 7}}}
+    path = tmp_path / 'ros_user.yaml'
+    path.write_text(yaml.safe_dump(document))
+    assert load_params(path).wrench_timeout == load_params(PARAMS).wrench_timeout
+    node = make_node('--params-file', str(path))
+    from rclpy.qos import ReliabilityPolicy
+
+    com = next(pub for stream, pub in node._outputs if stream.topic == 'com')
+    zmp = next(pub for stream, pub in node._outputs if stream.topic == 'zmp')
+    assert com.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert com.qos_profile.depth == 7
+    assert zmp.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert node.get_parameter('use_sim_time').value is True
+
+
+def test_runtime_parameters(make_node) -> None:
+    """A threshold changed while running changes the next outputs; a bad value is refused
+    with the reason the start-up check gives; a model-defining parameter is refused."""
+    from rclpy.parameter import Parameter
+
+    node = make_node('--params-file', str(PARAMS))
+    recorder = _Recorder()
+    node._outputs = [(stream, recorder if stream.topic == 'left_foot/friction' else pub)
+                     for stream, pub in node._outputs]
+    for k in range(3):
+        _cycle(node, k, friction=0.1)
+    assert _published_friction(node, recorder) == pytest.approx(0.7 - 0.1)
+    result = node.set_parameters([Parameter('left_foot.friction_coefficient',
+                                            Parameter.Type.DOUBLE, 0.25)])[0]
+    assert result.successful, result.reason
+    _cycle(node, 3, friction=0.1)
+    assert _published_friction(node, recorder) == pytest.approx(0.25 - 0.1)
+    bad = node.set_parameters([Parameter('wrench_timeout', Parameter.Type.DOUBLE, -1.0)])[0]
+    assert not bad.successful
+    assert "parameter 'wrench_timeout' must be positive" in bad.reason
+    assert node.params.wrench_timeout == pytest.approx(0.02)
+    model = node.set_parameters([Parameter('left_foot.frame', Parameter.Type.STRING,
+                                           'left_foot_link')])[0]
+    assert not model.successful
+    assert node.get_parameter('left_foot.frame').value == 'left_sole_link'
+    described = node.describe_parameter('left_foot.frame')
+    assert described.read_only
+    assert not node.describe_parameter('sync_timeout').read_only
+
+
+def test_reset_service_restarts_the_filters(make_node) -> None:
+    from std_srvs.srv import Trigger
+
+    node = make_node('--params-file', str(PARAMS))
+    for k in range(3):
+        _cycle(node, k)
+    assert node.inputs_status.level == 0
+    response = node._on_reset(Trigger.Request(), Trigger.Response())
+    assert response.success
+    node.clock.now += 1.0
+    _cycle(node, 3)
+    assert 'accelerations not known yet' in node.inputs_status.message
+
+
+def test_two_statuses_that_do_not_flap(make_node) -> None:
+    """/diagnostics carries the node's inputs and the robot's balance as two statuses; a
+    fault flapping at the sample rate (a wrench dropped every other sample) gives at most
+    five level changes a second, and the balance status says why the robot is at risk."""
+    node = make_node('--params-file', str(PARAMS))
+    recorder = _Recorder()
+    node._diagnostics_pub = recorder
+    robot = node.monitor.robot
+    names = robot.joint_names
+    for k in range(2000):  # 2 s at 1 kHz
+        node.clock.now += 0.001
+        stamp = 2_000_000_000 + k * 1_000_000
+        weight = robot.mass * 9.81
+        # From 1 s, the ground pushes forward (a quarter of the normal force): the
+        # ZRAM point leaves the polygon behind the heels.
+        lean = 0.25 if k >= 1000 else 0.0
+        for side in ('left', 'right'):
+            frame = f'{side}_sole_link' if k % 2 or side == 'right' else ''  # empty: dropped
+            node._on_wrench(f'{side}_foot', messages.wrench_stamped(
+                stamp, frame, np.array([lean * weight / 2, 0.0, weight / 2]),
+                np.zeros(3)))
+        node._on_odometry(messages.odometry(stamp, 'world', 'base_link',
+                                            np.array([0.0, 0.0, 0.8]),
+                                            np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                                            np.zeros(3)))
+        node._on_joints(messages.joint_state(stamp, names,
+                                             np.array([STANDING.get(n, 0.0) for n in names]),
+                                             np.zeros(len(names))))
+        node.flush()
+        if k % 50 == 0:
+            node._on_diagnostics_timer()
+    levels = [(m.status[0].level[0], m.status[1].level[0]) for m in recorder.published]
+    names_seen = {s.name for m in recorder.published for s in m.status}
+    assert names_seen == {'stability_monitor: inputs', 'stability_monitor: balance'}
+    changes = sum(1 for a, b in itertools.pairwise(levels) if a != b)
+    print(f'{len(recorder.published)} diagnostics in 2 s, {changes} level changes')
+    assert changes <= 5 * 2
+    assert len(recorder.published) <= 5 * 2 + 2
+    assert recorder.published[-1].status[0].level[0] == 1  # the dropped wrench, held
+    balance = recorder.published[-1].status[1]
+    assert balance.level[0] == 1
+    assert balance.message.startswith('at risk: zram outside the support polygon by')
