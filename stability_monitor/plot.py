@@ -38,7 +38,10 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
     force = np.linalg.norm(np.column_stack([table.column(f'ext_force_{a}') for a in 'xyz']),
                            axis=1)
     axis.plot(t, force, color='#8c564b', linewidth=1.0, label='|external force| [N]')
-    axis.set_ylabel('external force [N]')
+    finite = force[np.isfinite(force)]
+    if len(finite):  # an impact (a fall) would flatten the rest
+        axis.set_ylim(0.0, max(1.25 * float(np.percentile(finite, 99.0)), 10.0))
+    axis.set_ylabel('external force [N] (0-99 % range shown)')
     axis.set_xlabel('time [s]')
     axis.set_title('Estimated external force (pushes: m (a_G - g) - sum of the measured '
                    'contact forces) and friction margins')
@@ -51,6 +54,7 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
             friction.plot(t, margin, next(styles, '-'), color='#17becf', linewidth=0.9,
                           label=f'{contact} friction margin')
     friction.axhline(0.0, color='#17becf', linewidth=0.6)
+    friction.set_ylim(-0.5, None)
     friction.set_ylabel('friction margin mu - |f_t| / f_n')
     lines = axis.get_legend_handles_labels()[0] + friction.get_legend_handles_labels()[0]
     labels = axis.get_legend_handles_labels()[1] + friction.get_legend_handles_labels()[1]
