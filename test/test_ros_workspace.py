@@ -63,16 +63,20 @@ def make_node():
     rclpy.try_shutdown(context=context)
 
 
-def _cycle(node, k: int, *, friction: float = 0.0) -> None:
-    """One standing cycle through the node's handlers (a tangential force ``friction``
-    times the normal force on the left foot)."""
+def _cycle(node, k: int, *, friction: float = 0.0, both: bool = False,
+           left_frame: str = 'left_sole_link') -> None:
+    """One standing cycle through the node's handlers: a tangential force ``friction``
+    times the normal force on the left foot (``both``: on both feet); a left wrench in
+    ``left_frame`` ('' is dropped on arrival)."""
     robot = node.monitor.robot
     stamp = 1_000_000_000 + k * 1_000_000
     names = robot.joint_names
     normal = robot.mass * 9.81 / 2
-    for side, tangential in (('left', friction * normal), ('right', 0.0)):
+    for side, frame, tangential in (('left', left_frame, friction * normal),
+                                    ('right', 'right_sole_link',
+                                     friction * normal if both else 0.0)):
         node._on_wrench(f'{side}_foot', messages.wrench_stamped(
-            stamp, f'{side}_sole_link', np.array([tangential, 0.0, normal]), np.zeros(3)))
+            stamp, frame, np.array([tangential, 0.0, normal]), np.zeros(3)))
     node._on_odometry(messages.odometry(stamp, 'world', 'base_link',
                                         np.array([0.0, 0.0, 0.8]),
                                         np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
@@ -168,28 +172,12 @@ def test_two_statuses_that_do_not_flap(make_node) -> None:
     node = make_node('--params-file', str(PARAMS))
     recorder = _Recorder()
     node._diagnostics_pub = recorder
-    robot = node.monitor.robot
-    names = robot.joint_names
     for k in range(2000):  # 2 s at 1 kHz
         node.clock.now += 0.001
-        stamp = 2_000_000_000 + k * 1_000_000
-        weight = robot.mass * 9.81
-        # From 1 s, the ground pushes forward (a quarter of the normal force): the
-        # ZRAM point leaves the polygon behind the heels.
-        lean = 0.25 if k >= 1000 else 0.0
-        for side in ('left', 'right'):
-            frame = f'{side}_sole_link' if k % 2 or side == 'right' else ''  # empty: dropped
-            node._on_wrench(f'{side}_foot', messages.wrench_stamped(
-                stamp, frame, np.array([lean * weight / 2, 0.0, weight / 2]),
-                np.zeros(3)))
-        node._on_odometry(messages.odometry(stamp, 'world', 'base_link',
-                                            np.array([0.0, 0.0, 0.8]),
-                                            np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
-                                            np.zeros(3)))
-        node._on_joints(messages.joint_state(stamp, names,
-                                             np.array([STANDING.get(n, 0.0) for n in names]),
-                                             np.zeros(len(names))))
-        node.flush()
+        # From 1 s, the ground pushes forward (a quarter of the normal force): the ZRAM
+        # point leaves the polygon behind the heels. Every other left wrench is dropped.
+        _cycle(node, 1000 + k, friction=0.25 if k >= 1000 else 0.0, both=True,
+               left_frame='left_sole_link' if k % 2 else '')
         if k % 50 == 0:
             node._on_diagnostics_timer()
     levels = [(m.status[0].level[0], m.status[1].level[0]) for m in recorder.published]

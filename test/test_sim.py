@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,52 +13,20 @@ import yaml
 pytest.importorskip('mujoco')
 
 from helpers import PARAMS
+from sim_runs import Run, simulate
 from stability_monitor.analyze import analyze
 from stability_monitor.core import load_params
 from stability_monitor.core.params import params_from_flat, ros_parameters
-from stability_monitor.sim.humanoid import HumanoidSim
-from stability_monitor.sim.record import Recording, record
-from stability_monitor.sim.scenario import Scenario
 
 pytestmark = pytest.mark.sim
-SENSORS = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_ft_sensor_link'}
-
-
-@dataclass
-class Run:
-    recording: Recording
-    rows: list[dict[str, str]]
-    bag: Path
-
-    def col(self, name: str) -> np.ndarray:
-        return np.array([float(r[name]) if r[name] else np.nan for r in self.rows])
-
-    def xy(self, prefix: str) -> np.ndarray:
-        return np.column_stack([self.col(f'{prefix}_x'), self.col(f'{prefix}_y')])
-
-    def vec(self, prefix: str) -> np.ndarray:
-        return np.column_stack([self.col(f'{prefix}_{a}') for a in 'xyz'])
-
-    @property
-    def feet_only(self) -> np.ndarray:
-        """Samples where only the instrumented feet touch the ground (not fallen)."""
-        return self.recording.truth['other_contact_force'][:, 0] < 1e-9
 
 
 def _run(tmp_path_factory: pytest.TempPathFactory, scenario: str, storage: str) -> Run:
-    params = load_params(PARAMS)
-    sim = HumanoidSim(Path(params.robot_description_file), params, sensor_frames=SENSORS)
-    folder = tmp_path_factory.mktemp(scenario)
-    recording = record(sim, Scenario(scenario, sim.joint_names), folder / 'bag', params,
-                       storage=storage)
-    summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_bag=False,
-                      write_plot=False)
-    assert summary.samples == len(recording.stamps_ns)
-    with summary.csv.open() as stream:
-        rows = list(csv.DictReader(stream))
-    stamps = [round(float(r['t']) * 1e9) for r in rows]
-    assert np.abs(np.array(stamps) - recording.stamps_ns).max() < 1_000  # same instants
-    return Run(recording, rows, folder / 'bag')
+    run = simulate(tmp_path_factory.mktemp(scenario), scenario, storage=storage)
+    assert run.summary.samples == len(run.recording.stamps_ns)
+    stamps = [round(float(r['t']) * 1e9) for r in run.rows]
+    assert np.abs(np.array(stamps) - run.recording.stamps_ns).max() < 1_000  # same instants
+    return run
 
 
 @pytest.fixture(scope='module')
@@ -145,7 +112,7 @@ def test_stance_foot_base_without_odometry(tip: Run, tmp_path: Path) -> None:
     summary = analyze(tip.bag, params_from_flat(flat), out_dir=tmp_path, write_bag=False,
                       write_plot=False)
     with summary.csv.open() as stream:
-        stance = Run(tip.recording, list(csv.DictReader(stream)), tip.bag)
+        stance = Run(tip.recording, list(csv.DictReader(stream)), tip.bag, summary)
     phases = np.array(tip.recording.phases)
     before_tip = np.isin(phases, ['standing', 'swaying', 'shifting weight', 'single support'])
     com = _errors(stance.vec('com'), tip.recording.truth['com'], before_tip)
