@@ -126,6 +126,34 @@ class RobotModel:
             raise ModelError(f'{what} {name!r} is not a frame of the URDF (links: {shown})')
         return int(self.model.getFrameId(name))
 
+    def sole_frame(self, frame: str, offset: tuple[float, ...], *, name: str,
+                   what: str = 'frame') -> int:
+        """The id of the sole frame: ``frame`` itself, or a frame placed at ``offset``.
+
+        ``offset`` is ``[x, y, z, roll, pitch, yaw]`` [m, rad] of the sole frame in
+        ``frame`` (rotation ``Rz(yaw) Ry(pitch) Rx(roll)``); a nonzero one adds an
+        operational frame ``name`` on the same joint, so any link can carry a contact
+        without editing the URDF.
+
+        Raises:
+            ModelError: ``frame`` is not in the URDF.
+        """
+        fid = self.frame_id(frame, what=what)
+        if not any(offset):
+            return fid
+        parent = self.model.frames[fid]
+        local = pin.SE3(pin.utils.rpyToMatrix(*offset[3:]), np.asarray(offset[:3], dtype=float))
+        placement = parent.placement * local
+        if self.model.existFrame(name):
+            existing = int(self.model.getFrameId(name))
+            if self.model.frames[existing].placement.isApprox(placement, 1e-12):
+                return existing
+            raise ModelError(f'{what}: frame {name!r} exists already at another placement')
+        added = int(self.model.addFrame(pin.Frame(name, parent.parentJoint, fid, placement,
+                                                  pin.FrameType.OP_FRAME)))
+        self.data = self.model.createData()
+        return added
+
     def joint_map(self, names: tuple[str, ...]) -> JointMap:
         """Map a ``JointState`` name list onto the model (cached per distinct list).
 

@@ -73,7 +73,13 @@ class StabilityMonitor:
         self.robot = model
         self.params = params
         self.model = model.model
-        self.data = model.data
+        try:
+            sole_frames = [model.sole_frame(c.frame, c.sole_offset, name=f'{c.name}_sole',
+                                            what=f"parameter '{c.name}.frame'")
+                           for c in params.contacts]
+        except ModelError as err:
+            raise ConfigError(str(err)) from err
+        self.data = model.data  # after the sole frames: it knows them
         self.fixed_data = self.model.createData()  # for the stance-foot reconstruction
         self.mass = model.mass
         self.gravity = params.gravity
@@ -83,8 +89,7 @@ class StabilityMonitor:
             self.base_in_root = model.check_rigid_on_root(params.base.frame,
                                                           what="parameter 'base.frame'")
             self.contacts = []
-            for contact in params.contacts:
-                fid = model.frame_id(contact.frame, what=f"parameter '{contact.name}.frame'")
+            for contact, fid in zip(params.contacts, sole_frames, strict=True):
                 self.contacts.append(_Contact(
                     params=contact, frame_id=fid,
                     sole_in_frame=contact.sole_vertices_in_frame.T.copy(),

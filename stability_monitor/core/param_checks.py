@@ -106,3 +106,12 @@ def sole_polygon(key: str, values: list[Any]) -> tuple[tuple[float, float], ...]
 def flat_vertices(value: tuple[tuple[float, float], ...]) -> list[float]:
     """Vertices back to the flat ``x1, y1, ...`` form of the file."""
     return [v for xy in value for v in xy]
+
+
+def pose(key: str, values: list[Any]) -> tuple[float, ...]:
+    """Six numbers ``x, y, z, roll, pitch, yaw`` [m, rad]."""
+    numbers = tuple(typed(key, v, float) for v in values)
+    if len(numbers) != 6:
+        raise ConfigError(f'parameter {key!r} must be [x, y, z, roll, pitch, yaw] (6 numbers), '
+                          f'got {len(numbers)}')
+    return numbers

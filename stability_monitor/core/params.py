@@ -30,6 +30,7 @@ from .param_checks import (
     choice,
     flat_vertices,
     not_negative,
+    pose,
     positive,
     sole_polygon,
     suggest,
@@ -150,6 +151,9 @@ CONTACT_PARAMETERS: tuple[Parameter, ...] = (
     Parameter('support', bool, True,
               '`false`: a hand or tool contact, counted in `R` and `Hdot_G`, not in the '
               'support polygon'),
+    Parameter('sole_offset', list, [0.0] * 6,
+              '`[x, y, z, roll, pitch, yaw]` of the sole frame in `<c>.frame` [m, rad]: any '
+              'link can carry a contact without editing the URDF', pose, list),
     Parameter('friction_coefficient', float, 0.7,
               'Coulomb friction coefficient of the contact, for `~/<c>/friction`',
               positive, runtime=True),
@@ -175,6 +179,7 @@ class ContactParams:
     sole_vertices: tuple[tuple[float, float], ...]
     contact_force_threshold: float = _default('contact_force_threshold', CONTACT_PARAMETERS)
     support: bool = _default('support', CONTACT_PARAMETERS)
+    sole_offset: tuple[float, ...] = tuple(_default('sole_offset', CONTACT_PARAMETERS))
     friction_coefficient: float = _default('friction_coefficient', CONTACT_PARAMETERS)
 
     @property
@@ -299,7 +304,8 @@ def _value(parameter: Parameter, key: str, flat: Mapping[str, Any]) -> Any:
     if key not in flat:
         if parameter.default is REQUIRED:
             raise ConfigError(f'missing parameter {key!r}')
-        return parameter.default
+        default = parameter.default  # in its checked form too (a list becomes a tuple)
+        return parameter.check(key, default) if parameter.check else default
     value = typed(key, flat[key], parameter.kind)
     return parameter.check(key, value) if parameter.check else value
 
