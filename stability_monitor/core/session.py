@@ -9,12 +9,14 @@ order in which one control cycle's messages arrive.
 Pairing rules (SPEC "Timing"), for a joint state stamped ``t`` with ``tol`` half the
 joint-state period:
 
-* It waits until every input *expected in its cycle* has delivered: an input is expected
-  when its next message, predicted from its last stamp and its own period, is stamped at
-  most ``t + tol`` (so an input at the joint rate is always waited for, a 100 Hz odometry
-  only at the joint states of its own stamps, an input that has been silent for longer
-  than its timeout never), or when it has not been seen yet. It waits at most
-  ``sync_timeout`` after its own arrival. Joint states are released in arrival order.
+* It waits until every input *expected in its cycle* has delivered (:meth:`.Stream.complete`):
+  an input is complete with a message stamped at or after ``t`` (and none missing just
+  before it), or when its next message, predicted from its last stamp, its own period and
+  jitter, comes after ``t + tol`` (so an input at the joint rate or faster is always
+  waited for, a 100 Hz odometry only at the joint states of its own stamps), or when it
+  has been silent for longer than its timeout; one not seen yet is waited for. It waits
+  at most ``sync_timeout`` after its own arrival. Joint states are released in arrival
+  order.
 * Then each input contributes its message nearest to ``t`` among those stamped at most
   ``t + tol`` (a message of a later cycle is never used, whether or not it has come yet)
   and within the input's timeout. The odometry is then brought to ``t`` by the monitor
