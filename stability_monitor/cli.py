@@ -55,6 +55,17 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    from .check import check
+
+    findings = check(args.bag, load_params(args.params), urdf=args.urdf)
+    for finding in findings:
+        print(f'{PROG} check: {finding}')
+    if not findings and not args.quiet:
+        print(f'{PROG} check: {args.bag}: nothing found')
+    return 1 if findings else 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -106,6 +117,19 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('--no-plot', action='store_true', help='do not write stability.png')
     analyze.add_argument('-q', '--quiet', action='store_true', help='print errors only')
     analyze.set_defaults(run=_analyze)
+
+    doctor = sub.add_parser(
+        'check', help='find what is wrong with a recording before trusting its numbers',
+        description='Check a rosbag2 recording against the parameters: inputs present, '
+                    'rates, stamps, publishing order, frames, joint coverage, and while the '
+                    'robot stands still the normal force, its sign, the CoP and the model '
+                    'ZMP. One line per finding; exit 1 when something is found.')
+    doctor.add_argument('bag', type=Path, help='rosbag2 directory')
+    doctor.add_argument('--params', type=Path, required=True,
+                        help='ROS 2 parameter file (the one the node uses)')
+    doctor.add_argument('--urdf', help='URDF file (overrides robot_description_file)')
+    doctor.add_argument('-q', '--quiet', action='store_true', help='print findings only')
+    doctor.set_defaults(run=_check)
 
     run = sub.add_parser(
         'run', help='run the live node (same as stability_monitor_node)',
