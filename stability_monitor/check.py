@@ -54,13 +54,12 @@ def check(bag_path: Path, params: Params, *, urdf: str | None = None) -> list[st
     findings: list[str] = []
     inputs: dict[str, _Input] = defaultdict(_Input)
     rows: list[Criteria] = []
-    missing_joints: set[str] = set()
+    carried: set[str] = set()
     with InputBag(bag_path, params) as bag:
         robot = load_robot(params, urdf, bag)
         monitor = StabilityMonitor(robot, params)
         session = InputSession(monitor, lambda c, _: rows.append(c), capacity=4096,
                                report=lambda *_: None, keep_failed_rows=True)
-        model_joints = set(robot.joint_names)
         for event in bag.events():
             sample, now = event.sample, event.log_time_ns
             key = event.contact or event.kind
@@ -68,7 +67,7 @@ def check(bag_path: Path, params: Params, *, urdf: str | None = None) -> list[st
                 inputs[key].stamps.append(sample.stamp_ns)
                 inputs[key].logs.append(now)
             if isinstance(sample, JointStateSample):
-                missing_joints |= model_joints.difference(sample.names)
+                carried.update(sample.names)
                 session.add_joint_state(sample, now)
             elif isinstance(sample, WrenchSample):
                 inputs[key].frames.add(sample.frame)
@@ -77,6 +76,7 @@ def check(bag_path: Path, params: Params, *, urdf: str | None = None) -> list[st
                 inputs[key].frames.add(f'{sample.frame_id} -> {sample.child_frame_id}')
                 session.add_odometry(sample, now)
         session.finish()
+    missing_joints = set(robot.joint_names) - carried  # by no message (split ones too)
     findings += _inputs(inputs, params, robot.model, missing_joints)
     if rows:
         findings += _physics(rows, monitor, params)

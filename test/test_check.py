@@ -121,3 +121,25 @@ def test_a_missing_joint(clean: Path, tmp_path: Path) -> None:
     found = _findings(bag)
     assert 'joint_states never carry 1 model joint(s) (left_elbow)' in found, found
     assert main(['check', str(bag), '--params', str(PARAMS)]) == 1
+
+
+def test_split_joint_states_miss_no_joint(clean: Path, tmp_path: Path) -> None:
+    """A stack that publishes each cycle's joints in two messages (legs, then the rest) carries
+    every joint: no joint is reported missing, and the rest of the recording stays clean."""
+    target = tmp_path / 'split'
+    with AnyReader([clean], default_typestore=TYPESTORE) as reader, \
+            Writer(target, version=9) as writer:
+        conns = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE)
+                 for c in reader.connections}
+        for connection, log_time, raw in reader.messages():
+            if connection.topic != '/joint_states':
+                writer.write(conns[connection.topic], log_time, bytes(raw))
+                continue
+            joints = InputDecoder().joints(bytes(raw))
+            half = len(joints.names) // 2
+            for part in (slice(0, half), slice(half, None)):
+                velocity = None if joints.velocity is None else joints.velocity[part]
+                writer.write(conns[connection.topic], log_time, messages.joint_state(
+                    joints.stamp_ns, joints.names[part], joints.position[part], velocity))
+    found = _findings(target)
+    assert found == '', found
