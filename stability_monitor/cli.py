@@ -66,6 +66,27 @@ def _check(args: argparse.Namespace) -> int:
     return 1 if findings else 0
 
 
+def _init(args: argparse.Namespace) -> int:
+    from .init import guess, parameter_file, summary
+
+    if args.out is not None and args.out.exists() and not args.force:
+        print(f'{PROG} init: error: {args.out} exists; pass --force to replace it',
+              file=sys.stderr)
+        return 1
+    found = guess(args.urdf)
+    text = parameter_file(found)
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
+    for line in summary(found):
+        print(f'{PROG} init: {line}', file=sys.stderr if args.out is None else sys.stdout)
+    if args.out is not None:
+        print(f'{PROG} init: wrote {args.out}; next: edit the CONFIRM lines, then '
+              f'`{PROG} check BAG --params {args.out}` on a recording of the robot standing')
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -117,6 +138,17 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('--no-plot', action='store_true', help='do not write stability.png')
     analyze.add_argument('-q', '--quiet', action='store_true', help='print errors only')
     analyze.set_defaults(run=_analyze)
+
+    init = sub.add_parser(
+        'init', help='write a first parameter file for a biped or humanoid URDF',
+        description='Find the two feet (the lowest links of two legs at the neutral pose), '
+                    'their sole frames and polygons (from the collision geometry) and the '
+                    'root link; write a commented parameter file; say what to confirm.')
+    init.add_argument('urdf', type=Path, help='URDF file (package:// meshes are looked up in '
+                      'the folders above it)')
+    init.add_argument('--out', type=Path, help='parameter file to write (default: stdout)')
+    init.add_argument('--force', action='store_true', help='replace --out if it exists')
+    init.set_defaults(run=_init)
 
     doctor = sub.add_parser(
         'check', help='find what is wrong with a recording before trusting its numbers',
