@@ -75,7 +75,7 @@ def _points(geometry: object, placement: object) -> np.ndarray:
         half = np.asarray(geometry.halfSide)
         local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
                           for sz in (-1, 1)]) * half
-    elif isinstance(geometry, (coal.Cylinder, coal.Capsule, coal.Cone)):
+    elif isinstance(geometry, (coal.Cylinder, coal.Capsule)):
         angle = np.linspace(0.0, 2.0 * np.pi, _RIM_POINTS, endpoint=False)
         rim = np.stack([np.cos(angle), np.sin(angle)], axis=1) * geometry.radius
         local = np.concatenate([np.column_stack([rim, np.full(_RIM_POINTS, z)])
@@ -128,8 +128,10 @@ def guess(urdf: Path) -> Guess:
         ModelError: the URDF does not load, has no collision geometry, or not two legs.
     """
     import pinocchio as pin
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
+    if not urdf.is_file():
+        raise ModelError(f'{urdf}: no such file')
     try:
         model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
         collisions = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION,
@@ -177,10 +179,13 @@ def guess(urdf: Path) -> Guess:
         link = data.oMf[frame]
         origin = np.array([link.translation[0], link.translation[1], lowest[frame]])
         flat = bottom[:, :2] - origin[:2]
-        if len(flat) < 3 or np.ptp(flat, axis=0).min() < 1e-3:
+        try:
+            hull = flat[ConvexHull(flat).vertices]  # counter-clockwise
+        except QhullError:  # fewer than 3 points, or all on a line
+            hull = np.zeros((0, 2))
+        if len(hull) < 3 or np.ptp(hull, axis=0).min() < 1e-3:
             raise ModelError(f'{urdf}: the bottom of {model.frames[frame].name} is not a '
                              'sole (a point or a line): write its sole_vertices by hand')
-        hull = flat[ConvexHull(flat).vertices]  # counter-clockwise
         rotation = np.asarray(link.rotation).T  # sole axes = world axes at neutral
         offset = rotation @ (origin - np.asarray(link.translation))
         rpy = pin.rpy.matrixToRpy(rotation)

@@ -143,3 +143,38 @@ def test_init_refuses_a_robot_without_two_legs(tmp_path: Path, capsys: pytest.Ca
         guess(urdf)
     assert main(['init', str(urdf)]) == 1
     assert 'not two legs' in capsys.readouterr().err
+
+
+def _biped(path: Path, foot: str) -> Path:
+    """A base and two legs (hip pitch at y = ±0.1 m) ending in ``foot``'s collision XML, its
+    centre 0.5 m below the hip."""
+    inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" '
+                'ixy="0" ixz="0" iyz="0"/></inertial>')
+    legs = ''.join(f"""
+  <link name="{side}_leg"><collision><origin xyz="0 0 -0.5"/><geometry>{foot}</geometry>
+    </collision>{inertial}</link>
+  <joint name="{side}_hip" type="revolute"><parent link="pelvis"/><child link="{side}_leg"/>
+    <origin xyz="0 {y} 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1"
+      velocity="1"/></joint>""" for side, y in (('left', 0.1), ('right', -0.1)))
+    path.write_text(f'<robot name="biped"><link name="pelvis">{inertial}</link>{legs}'
+                    '</robot>')
+    return path
+
+
+def test_cylinder_feet_give_their_rim(tmp_path: Path) -> None:
+    found = guess(_biped(tmp_path / 'cylinders.urdf',
+                         '<cylinder radius="0.05" length="0.04"/>'))
+    assert (found.base_frame, found.left.link, found.right.link) == \
+        ('pelvis', 'left_leg', 'right_leg')
+    for foot in (found.left, found.right):
+        assert foot.sole_offset == pytest.approx((0.0, 0.0, -0.52, 0.0, 0.0, 0.0), abs=1e-12)
+        assert np.hypot(*foot.vertices.T) == pytest.approx(0.05, abs=1e-12)
+        assert len(foot.vertices) == 32
+
+
+def test_point_feet_are_refused(tmp_path: Path) -> None:
+    urdf = _biped(tmp_path / 'spheres.urdf', '<sphere radius="0.03"/>')
+    with pytest.raises(ModelError, match=r'the bottom of (left|right)_leg is not a sole'):
+        guess(urdf)
+    with pytest.raises(ModelError, match='no such file'):
+        guess(tmp_path / 'missing.urdf')
