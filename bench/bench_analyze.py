@@ -131,7 +131,8 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     monitor = StabilityMonitor(robot, params)
     n = sum(e.kind == 'joints' for e in events)
     kept: list[tuple[object, list[int]]] = []
-    session = InputSession(monitor, lambda c, a: kept.append((c, a)), capacity=n)
+    session = InputSession(monitor, lambda c, a: kept.append((c, a)), capacity=n + 1)
+    # capacity n + 1: the kernel runs once, at the flush below, not inside the loop
     start = time.perf_counter()
     for event in events:
         if event.kind == 'wrench':
