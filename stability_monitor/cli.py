@@ -78,7 +78,12 @@ def _init(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        args.out.write_text(text)
+        try:
+            args.out.write_text(text)
+        except OSError as err:
+            print(f'{PROG} init: error: cannot write {args.out}: {err.strerror}',
+                  file=sys.stderr)
+            return 1
     for line in summary(found):
         print(f'{PROG} init: {line}', file=sys.stderr if args.out is None else sys.stdout)
     if args.out is not None:

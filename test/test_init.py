@@ -178,3 +178,16 @@ def test_point_feet_are_refused(tmp_path: Path) -> None:
         guess(urdf)
     with pytest.raises(ModelError, match='no such file'):
         guess(tmp_path / 'missing.urdf')
+
+
+def test_init_will_not_overwrite_nor_crash_on_a_bad_out(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture) -> None:
+    urdf = _biped(tmp_path / 'cylinders.urdf', '<cylinder radius="0.05" length="0.04"/>')
+    out = tmp_path / 'biped.yaml'
+    assert main(['init', str(urdf), '--out', str(out)]) == 0
+    assert load_params(out).contacts[0].frame == 'left_leg'
+    assert main(['init', str(urdf), '--out', str(out)]) == 1
+    assert 'exists; pass --force' in capsys.readouterr().err
+    assert main(['init', str(urdf), '--out', str(out), '--force']) == 0
+    assert main(['init', str(urdf), '--out', str(tmp_path / 'no' / 'dir.yaml')]) == 1
+    assert 'cannot write' in capsys.readouterr().err
