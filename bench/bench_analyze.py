@@ -135,12 +135,7 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     # capacity n + 1: the kernel runs once, at the flush below, not inside the loop
     start = time.perf_counter()
     for event in events:
-        if event.kind == 'wrench':
-            session.add_wrench(event.contact, event.sample, event.log_time_ns)
-        elif event.kind == 'odometry':
-            session.add_odometry(event.sample, event.log_time_ns)
-        else:
-            session.add_joint_state(event.sample, event.log_time_ns)
+        event.feed(session)
     while session.waiting:  # the last joint states, without computing the criteria
         session.poll(session.deadline_ns())
     out['pairing + measure (per sample: mapping, base, filters, Pinocchio, FRI)'] = \

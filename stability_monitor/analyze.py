@@ -18,12 +18,9 @@ import numpy as np
 
 from .core import (
     InputSession,
-    JointStateSample,
-    OdometrySample,
     Params,
     RobotModel,
     StabilityMonitor,
-    WrenchSample,
 )
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
@@ -188,16 +185,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
                                keep_failed_rows=True)
         with writer if writer is not None else nullcontext():
             for event in bag.events():
-                sample, now = event.sample, event.log_time_ns
-                if isinstance(sample, JointStateSample):
-                    session.add_joint_state(sample, now)
-                elif isinstance(sample, WrenchSample):
-                    session.add_wrench(event.contact, sample, now)
-                elif isinstance(sample, OdometrySample):
-                    session.add_odometry(sample, now)
-                elif event.kind == 'joints':  # undecodable: still a row, at its log time
-                    session.add_undecodable_joint_state(event.error, now)
-                else:
+                if not event.feed(session):
                     problems[event.error] += 1
             session.finish()
         failed = session.skipped

@@ -68,13 +68,12 @@ def check(bag_path: Path, params: Params, *, urdf: str | None = None) -> list[st
                 inputs[key].logs.append(now)
             if isinstance(sample, JointStateSample):
                 carried.update(sample.names)
-                session.add_joint_state(sample, now)
             elif isinstance(sample, WrenchSample):
                 inputs[key].frames.add(sample.frame)
-                session.add_wrench(event.contact, sample, now)
             elif isinstance(sample, OdometrySample):
                 inputs[key].frames.add(f'{sample.frame_id} -> {sample.child_frame_id}')
-                session.add_odometry(sample, now)
+            if sample is not None:  # undecodable messages are not checked
+                event.feed(session)
         session.finish()
     missing_joints = set(robot.joint_names) - carried  # by no message (split ones too)
     findings += _inputs(inputs, params, robot.model, missing_joints)

@@ -16,6 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 from ..core.errors import StabilityMonitorError
 from ..core.params import Params
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
+from ..core.session import InputSession
 from .cdr import CdrError
 from .decode import InputDecoder
 
@@ -52,6 +53,25 @@ class InputEvent:
     sample: JointStateSample | OdometrySample | WrenchSample | None
     contact: str = ''
     error: str = ''
+
+    def feed(self, session: InputSession) -> bool:
+        """Give the message to ``session`` at its log time, as the node would on arrival.
+
+        An undecodable ``joint_states`` message still counts (a failed row at its log time);
+        an undecodable wrench or odometry does not: False, and ``error`` says why.
+        """
+        sample, now = self.sample, self.log_time_ns
+        if isinstance(sample, JointStateSample):
+            session.add_joint_state(sample, now)
+        elif isinstance(sample, WrenchSample):
+            session.add_wrench(self.contact, sample, now)
+        elif isinstance(sample, OdometrySample):
+            session.add_odometry(sample, now)
+        elif self.kind == 'joints':
+            session.add_undecodable_joint_state(self.error, now)
+        else:
+            return False
+        return True
 
 
 @dataclass(frozen=True)
