@@ -121,3 +121,16 @@ class Collector:
         self.spinner.close()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class FakeClock:
+    """A monotonic clock that moves only when told (the node's ``clock`` in tests)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds

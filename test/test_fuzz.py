@@ -14,24 +14,11 @@ from hypothesis import strategies as st
 pytest.importorskip('rclpy')
 
 from helpers import PARAMS
-from ros_helpers import new_domain, ros_env
+from ros_helpers import FakeClock, new_domain, ros_env
 from stability_monitor.io import messages
 from stability_monitor.sim.humanoid import STANDING
 
 pytestmark = pytest.mark.ros
-
-
-class _FakeClock:
-    """A monotonic clock that moves only when told."""
-
-    def __init__(self) -> None:
-        self.now = 1000.0
-
-    def __call__(self) -> float:
-        return self.now
-
-    def advance(self, seconds: float) -> None:
-        self.now += seconds
 
 
 def _publish_diagnostics(node) -> None:
@@ -69,7 +56,7 @@ def node():
     node._outputs = [(topic, sink) for (topic, _), sink in zip(node._outputs, sinks,
                                                                 strict=True)]
     node.markers_period_ns = 0
-    node.clock = _FakeClock()  # the diagnostics' time: advanced by the tests
+    node.clock = FakeClock()  # the diagnostics' time: advanced by the tests
     yield node, sinks
     node.destroy_node()
     rclpy.try_shutdown(context=context)

@@ -14,20 +14,12 @@ import yaml
 pytest.importorskip('rclpy')
 
 from helpers import PARAMS
-from ros_helpers import new_domain, ros_env
+from ros_helpers import FakeClock, new_domain, ros_env
 from stability_monitor.core import load_params
 from stability_monitor.io import messages
 from stability_monitor.sim.humanoid import STANDING
 
 pytestmark = pytest.mark.ros
-
-
-class _Clock:
-    def __init__(self) -> None:
-        self.now = 1000.0
-
-    def __call__(self) -> float:
-        return self.now
 
 
 class _Recorder:
@@ -54,7 +46,7 @@ def make_node():
 
     def make(*args: str) -> StabilityMonitorNode:
         node = StabilityMonitorNode(context=context, cli_args=['--ros-args', *args])
-        node.clock = _Clock()
+        node.clock = FakeClock()
         nodes.append(node)
         return node
     yield make
