@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.errors import ModelError
+from .core.model import RobotModel
 
 FOOT_TOLERANCE = 0.02  # [m] both feet reach the ground within this at the neutral pose
 SOLE_TOLERANCE = 0.005  # [m] collision points this close to the lowest one form the sole
@@ -132,8 +133,9 @@ def guess(urdf: Path) -> Guess:
 
     if not urdf.is_file():
         raise ModelError(f'{urdf}: no such file')
+    robot = RobotModel(urdf)  # the monitor's own loading: the same model, the same refusals
+    model = robot.model
     try:
-        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
         collisions = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION,
                                            package_dirs=_package_dirs(urdf))
     except (ValueError, RuntimeError) as err:
@@ -192,9 +194,7 @@ def guess(urdf: Path) -> Guess:
         feet.append(Foot(model.frames[frame].name,
                          tuple(float(v) for v in (*offset, *rpy)), hull, origin))
     left, right = _sides(feet)
-    root = next(f.name for f in model.frames
-                if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
-    return Guess(urdf, root, float(pin.computeTotalMass(model)), left, right,
+    return Guess(urdf, robot.root_link(), robot.mass, left, right,
                  np.asarray(pin.centerOfMass(model, data, q)))
 
 
