@@ -35,7 +35,7 @@ COP_OUTSIDE = 0.005
 class _Input:
     stamps: list[int] = field(default_factory=list)
     logs: list[int] = field(default_factory=list)
-    frames: set[str] = field(default_factory=set)
+    frames: set[tuple[str, ...]] = field(default_factory=set)  # (frame,) or (parent, child)
 
     def rate(self) -> float:
         diffs = np.diff(np.asarray(sorted(set(self.stamps)), dtype=np.int64))
@@ -69,9 +69,9 @@ def check(bag_path: Path, params: Params, *, urdf: str | None = None) -> list[st
             if isinstance(sample, JointStateSample):
                 carried.update(sample.names)
             elif isinstance(sample, WrenchSample):
-                inputs[key].frames.add(sample.frame)
+                inputs[key].frames.add((sample.frame,))
             elif isinstance(sample, OdometrySample):
-                inputs[key].frames.add(f'{sample.frame_id} -> {sample.child_frame_id}')
+                inputs[key].frames.add((sample.frame_id, sample.child_frame_id))
             if sample is not None:  # undecodable messages are not checked
                 event.feed(session)
         session.finish()
@@ -108,9 +108,9 @@ def _inputs(inputs: dict[str, _Input], params: Params, model: object,
                        f'{joint_rate:.0f} Hz: the base is extrapolated between odometry '
                        'messages (publish odometry at the joint rate if you can)')
         expected = f'{params.world_frame} -> {params.base.frame}'
-        wrong = {f for f in odometry.frames
-                 if f.split(' -> ')[0] not in ('', params.world_frame)
-                 or f.split(' -> ')[1] not in ('', params.base.frame)}
+        wrong = {f'{parent} -> {child}' for parent, child in odometry.frames
+                 if parent not in ('', params.world_frame)
+                 or child not in ('', params.base.frame)}
         if wrong:
             out.append(f'odometry frames {", ".join(sorted(wrong))}, expected {expected}: '
                        'set world_frame / base.frame or fix the odometry publisher')
@@ -119,7 +119,7 @@ def _inputs(inputs: dict[str, _Input], params: Params, model: object,
         if stream is None or not stream.stamps:
             out.append(f'{contact.name}: no readable wrench on {contact.wrench_topic}')
             continue
-        unknown = sorted(f for f in stream.frames if not model.existFrame(f))  # type: ignore[attr-defined]
+        unknown = sorted(f for (f,) in stream.frames if not model.existFrame(f))  # type: ignore[attr-defined]
         if unknown:
             out.append(f'{contact.name}: wrench frame(s) {", ".join(map(repr, unknown))} not '
                        "in the URDF: set header.frame_id to the sensor's URDF frame")
