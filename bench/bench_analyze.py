@@ -28,7 +28,7 @@ import pinocchio as pin
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from stability_monitor.analyze import OutputBag, analyze
+from stability_monitor.analyze import analyze
 from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
 from stability_monitor.io import messages
 from stability_monitor.io.bag import (
@@ -38,6 +38,7 @@ from stability_monitor.io.bag import (
     WRENCH_STAMPED,
     InputBag,
 )
+from stability_monitor.io.output_bag import OutputBag
 from stability_monitor.io.table import ResultTable
 from stability_monitor.io.writer import McapWriter
 
