@@ -23,9 +23,10 @@ from .core import (
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import ConfigError
+from .core.events import Event, EventDetector
 from .io.bag import InputBag
 from .io.output_bag import NODE_NAMESPACE, OutputBag
-from .io.table import ResultTable
+from .io.table import ResultTable, write_events
 from .io.writer import McapWriter
 
 __all__ = ['NODE_NAMESPACE', 'AnalysisSummary', 'analyze', 'load_robot']
@@ -41,6 +42,8 @@ class AnalysisSummary:
         problems: Count of each reason a sample failed or was degraded.
         table: The result table.
         csv: Path of ``stability.csv``.
+        events: The stability events, in start order (also in ``events.csv``).
+        events_csv: Path of ``events.csv``.
         bag: Path of ``stability.mcap``, or None.
         plot: Path of ``stability.png``, or None.
         seconds: Wall time of the analysis [s].
@@ -53,6 +56,8 @@ class AnalysisSummary:
     problems: Counter[str]
     table: ResultTable
     csv: Path
+    events: list[Event]
+    events_csv: Path
     bag: Path | None
     plot: Path | None
     seconds: float
@@ -79,7 +84,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             write_bag: bool = True, write_plot: bool = True,
             progress: Callable[[int, int], None] | None = None,
             batch_size: int = 2048) -> AnalysisSummary:
-    """Analyse a bag and write ``stability.csv`` (and ``.mcap``, ``.png``) into ``out_dir``.
+    """Analyse a bag; write ``stability.csv``, ``events.csv`` (and ``.mcap``, ``.png``).
 
     Args:
         bag_path: rosbag2 directory (MCAP or SQLite3).
@@ -108,9 +113,13 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         table = ResultTable(monitor.contact_names, capacity=total)
         writer = McapWriter(out_dir / 'stability.mcap') if write_bag else None
         output = OutputBag(writer, robot, params) if writer is not None else None
+        detector = EventDetector(params.events, monitor.contact_names, monitor.support,
+                                 monitor.mass * monitor.gravity)
+        events: list[Event] = []
 
         def sink(criteria: Criteria, log_times: list[int]) -> None:
             table.add(criteria, monitor.contact_names)
+            events.extend(detector.add(criteria))
             problems.update(summarize(criteria, monitor.contact_names))
             if output is not None:
                 output.write(criteria, log_times)
@@ -129,16 +138,21 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
                 if not event.feed(session):
                     problems[event.error] += 1
             session.finish()
+        events.extend(detector.finish())
         failed = session.skipped
         damage = bag.damage
     csv = out_dir / 'stability.csv'
     table.write_csv(csv)
+    events.sort(key=lambda e: e.start_ns)
+    events_csv = out_dir / 'events.csv'
+    write_events(events_csv, events)
     plot = None
     if write_plot and len(table):
         from .plot import plot_analysis
         plot = out_dir / 'stability.png'
         plot_analysis(table, plot, title=f'{bag_path.name}')
     return AnalysisSummary(samples=len(table), failed=failed, problems=problems, table=table,
-                           csv=csv, bag=writer.path if writer is not None else None, plot=plot,
+                           csv=csv, events=events, events_csv=events_csv,
+                           bag=writer.path if writer is not None else None, plot=plot,
                            seconds=time.perf_counter() - started, damage=damage)
 

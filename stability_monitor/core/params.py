@@ -135,7 +135,22 @@ PARAMETERS: tuple[Parameter, ...] = (
               node_only=True, runtime=True),
     Parameter('markers_rate', float, 20.0, 'node: rate of `~/markers` [Hz] (0: off)',
               not_negative, node_only=True, runtime=True),
+    Parameter('events.min_duration', float, 0.005,
+              'stability events: spans of one kind closer than this are merged, then '
+              'shorter ones dropped [s]', not_negative),
+    Parameter('events.push_force', float, 0.0,
+              'a `push` event: external force above this [N] (0: 5 % of the weight)',
+              not_negative),
+    Parameter('events.zmp_cop_distance', float, 0.03,
+              'a `zmp_cop_disagree` event: model ZMP this far from the measured CoP [m]',
+              positive),
+    Parameter('events.fall_speed', float, 0.3,
+              'a `fall` starts when the ground CoM is outside the support polygon (or no '
+              'support) while the CoM descends faster than this [m/s]', positive),
 )
+
+#: Prefixes of the grouped keys (``base.frame``, ``events.min_duration``): one dataclass each.
+GROUPS = ('base', 'events')
 
 #: The keys of each contact ``<c>``.
 CONTACT_PARAMETERS: tuple[Parameter, ...] = (
@@ -199,6 +214,16 @@ class BaseParams:
 
 
 @dataclass(frozen=True)
+class EventParams:
+    """When a span of rows becomes a stability event (the ``events.`` keys)."""
+
+    min_duration: float = _default('events.min_duration')
+    push_force: float = _default('events.push_force')
+    zmp_cop_distance: float = _default('events.zmp_cop_distance')
+    fall_speed: float = _default('events.fall_speed')
+
+
+@dataclass(frozen=True)
 class Params:
     """Every setting of the monitor; each field is described in :data:`PARAMETERS`."""
 
@@ -208,6 +233,7 @@ class Params:
     gravity: float = _default('gravity')
     ground_height: float = _default('ground_height')
     base: BaseParams = field(default_factory=BaseParams)
+    events: EventParams = field(default_factory=EventParams)
     wrench_timeout: float = _default('wrench_timeout')
     odometry_timeout: float = _default('odometry_timeout')
     sync_timeout: float = _default('sync_timeout')
@@ -241,7 +267,8 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def _stored(params: Params, key: str) -> Any:
-    holder: Any = params.base if key.startswith('base.') else params
+    group = key.split('.', 1)[0]
+    holder: Any = getattr(params, group) if '.' in key and group in GROUPS else params
     return getattr(holder, key.rsplit('.', 1)[-1])
 
 
@@ -338,7 +365,7 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
     for key in flat:
         if key not in valid:
             prefix = key.split('.', 1)[0]
-            if '.' in key and prefix not in names and prefix != 'base':
+            if '.' in key and prefix not in names and prefix not in GROUPS:
                 hint = f' ({prefix!r} is not listed in contacts: {names})'
             else:
                 hint = suggest(key, valid)
@@ -350,11 +377,14 @@ def params_from_flat(flat: Mapping[str, Any]) -> Params:
         for name in names)
     if not any(c.support for c in contacts):
         raise ConfigError("parameter 'contacts': at least one contact must have support: true")
-    base = BaseParams(**{key.split('.', 1)[1]: value for key, value in values.items()
-                         if key.startswith('base.')})
-    top = {key: value for key, value in values.items() if not key.startswith('base.')}
+    def group(prefix: str) -> dict[str, Any]:
+        return {key.split('.', 1)[1]: value for key, value in values.items()
+                if key.startswith(f'{prefix}.')}
+    top = {key: value for key, value in values.items()
+           if key.split('.', 1)[0] not in GROUPS or '.' not in key}
     top['world_frame'] = top['world_frame'] or _default('world_frame')
-    return Params(contacts=contacts, base=base, **top)
+    return Params(contacts=contacts, base=BaseParams(**group('base')),
+                  events=EventParams(**group('events')), **top)
 
 
 def ros_parameters(document: Any, *, node_name: str = NODE_NAME) -> dict[str, Any]:

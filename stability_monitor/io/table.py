@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.criteria import Criteria
+from ..core.events import Event, format_stamp
 from ..quantities import QUANTITIES, Quantity, values
 
 
@@ -106,3 +107,17 @@ class ResultTable:
                     lines.clear()
             if lines:
                 stream.write('\n'.join(lines).replace('nan', '') + '\n')
+
+
+#: The columns of ``events.csv`` (SPEC.md).
+EVENT_COLUMNS = ('kind', 'start', 'end', 'duration', 'worst', 'point', 'contact')
+
+
+def write_events(path: Path, events: Sequence[Event]) -> None:
+    """Write ``events.csv``: one row per event, times in seconds of header stamps."""
+    with path.open('w') as stream:
+        stream.write(','.join(EVENT_COLUMNS) + '\n')
+        for e in events:
+            worst = '' if np.isnan(e.worst) else f'{e.worst:.9g}'
+            stream.write(f'{e.kind},{format_stamp(e.start_ns)},{format_stamp(e.end_ns)},'
+                         f'{e.duration:.9f},{worst},{e.point},{e.contact}\n')

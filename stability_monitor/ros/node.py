@@ -47,6 +47,7 @@ from ..core import (
 from ..core.criteria import Criteria
 from ..core.diagnostics import balance, describe
 from ..core.errors import ConfigError
+from ..core.events import KINDS, Event, EventDetector
 from ..core.flags import ERROR, OK, WARN
 from ..core.params import (
     NODE_NAME,
@@ -136,6 +137,9 @@ class StabilityMonitorNode(Node):
         self._errors: dict[str, int] = {}
         self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
         self.balance_status = HeldStatus(OK, 'unknown: no sample yet', merge=False)
+        self.events: EventDetector | None = None
+        self.event_counts = dict.fromkeys(KINDS, 0)  # events that ended, by kind
+        self.last_event = ''
         self._last_diagnostics = -math.inf
         self._last_markers = 0
         self._last_log: dict[str, float] = {}
@@ -194,6 +198,8 @@ class StabilityMonitorNode(Node):
             self.get_logger().info(
                 f'compiled the criteria kernel in {time.monotonic() - started:.1f} s (first '
                 'start after installing; numba caches it for the next starts)')
+        self.events = EventDetector(params.events, self.monitor.contact_names,
+                                    self.monitor.support, robot.mass * params.gravity)
         self.session = InputSession(self.monitor, self._on_rows, report=self._problem,
                                     capacity=MAX_BATCH, backlog_grace=BACKLOG_GRACE)
         if params.base.source == 'odometry':
@@ -301,6 +307,8 @@ class StabilityMonitorNode(Node):
         assert monitor is not None
         first = self._rows
         self._rows += len(criteria)
+        assert self.events is not None
+        self._ended(self.events.add(criteria))
         keep = [i for i in range(len(criteria)) if (first + i) % self.params.publish_every == 0]
         if keep:
             self._publish(criteria, keep)
@@ -313,7 +321,22 @@ class StabilityMonitorNode(Node):
                                    now)
             state = balance(criteria, row)
             if state is not None:
-                self.balance_status.set(*state, now)
+                level, message = state
+                ongoing = self.events.ongoing()
+                if ongoing:  # confirmed events under way
+                    message += '; under way: ' + ', '.join(
+                        f'{e.kind}{f" ({e.contact})" if e.contact else ""} for '
+                        f'{e.duration * 1000:.0f} ms' for e in ongoing)
+                    level = max(level, ERROR if ongoing[0].kind == 'fall' else WARN)
+                self.balance_status.set(level, message, now)
+
+    def _ended(self, events: list[Event]) -> None:
+        """Count and log events that ended; /diagnostics carries the counts and the last."""
+        for event in events:
+            self.event_counts[event.kind] += 1
+            self.last_event = event.describe()
+            log = self.get_logger()
+            (log.warning if event.kind == 'fall' else log.info)(f'event: {self.last_event}')
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
@@ -344,6 +367,8 @@ class StabilityMonitorNode(Node):
             return response
         self.session.flush()
         self.session.reset()
+        if self.events is not None:
+            self._ended(self.events.finish())
         response.success = True
         response.message = 'filters, contact states and input histories cleared'
         self.get_logger().info(f'~/reset: {response.message}')
@@ -403,8 +428,10 @@ class StabilityMonitorNode(Node):
                     'sync_timeouts': 0 if session is None else session.timed_out,
                     **{f'problem: {k}': v for k, v in sorted(
                         self._errors.items(), key=lambda kv: -kv[1])[:10]}}
+        events = {**{f'events: {k}': v for k, v in self.event_counts.items()},
+                  'last event': self.last_event or 'none'}
         message = diagnostics_array(self.get_name(), self.inputs_status,
-                                    self.balance_status, counters)
+                                    self.balance_status, counters, events)
         message.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(message)
         for status in (self.inputs_status, self.balance_status):

@@ -66,11 +66,16 @@ class HeldStatus:
 
 
 def diagnostics_array(name: str, inputs: HeldStatus, balance: HeldStatus,
-                      counters: dict[str, int]) -> DiagnosticArray:
-    """The node's ``/diagnostics``: ``<name>: inputs`` with the counters, ``<name>: balance``."""
+                      counters: dict[str, int], events: dict[str, object]) -> DiagnosticArray:
+    """The node's ``/diagnostics``: ``<name>: inputs`` and ``<name>: balance``.
+
+    The inputs status carries the counters, the balance status the stability events
+    (the count of each kind that ended, the last one).
+    """
     first = DiagnosticStatus(level=bytes([inputs.level]), name=f'{name}: inputs',
                              message=inputs.message[:MAX_MESSAGE], hardware_id=name)
     first.values = [KeyValue(key=key, value=str(value)) for key, value in counters.items()]
     second = DiagnosticStatus(level=bytes([balance.level]), name=f'{name}: balance',
                               message=balance.message[:MAX_MESSAGE], hardware_id=name)
+    second.values = [KeyValue(key=key, value=str(value)) for key, value in events.items()]
     return DiagnosticArray(status=[first, second])
