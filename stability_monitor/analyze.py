@@ -150,7 +150,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
     if write_plot and len(table):
         from .plot import plot_analysis
         plot = out_dir / 'stability.png'
-        plot_analysis(table, plot, title=f'{bag_path.name}')
+        plot_analysis(table, plot, title=f'{bag_path.name}', events=events)
     return AnalysisSummary(samples=len(table), failed=failed, problems=problems, table=table,
                            csv=csv, events=events, events_csv=events_csv,
                            bag=writer.path if writer is not None else None, plot=plot,

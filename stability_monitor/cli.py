@@ -6,11 +6,35 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .core.errors import StabilityMonitorError
 from .core.params import load_params
 
+if TYPE_CHECKING:
+    from .analyze import AnalysisSummary
+
 PROG = 'stability-monitor'
+
+
+#: Events listed at the end of ``analyze`` (the rest are in events.csv).
+EVENTS_SHOWN = 12
+
+
+def events_table(summary: AnalysisSummary) -> list[str]:
+    """The stability events of an analysis as a short table (time from the first sample)."""
+    events = summary.events
+    if not events:
+        return ['no stability event']
+    first = int(summary.table.stamps_ns[0])
+    lines = [f'{len(events)} stability event{"s" * (len(events) != 1)}:',
+             f'  {"t [s]":>9} {"duration":>9}  {"kind":<22} {"worst":>12}  about']
+    for e in events[:EVENTS_SHOWN]:
+        lines.append(f'  {(e.start_ns - first) * 1e-9:9.3f} {e.duration * 1000:7.0f} ms  '
+                     f'{e.kind:<22} {e.worst_text:>12}  {e.point or e.contact}'.rstrip())
+    if len(events) > EVENTS_SHOWN:
+        lines.append(f'  ... {len(events) - EVENTS_SHOWN} more in events.csv')
+    return lines
 
 
 def _analyze(args: argparse.Namespace) -> int:
@@ -37,7 +61,9 @@ def _analyze(args: argparse.Namespace) -> int:
               f'{summary.failed} could not be processed')
         for reason, count in summary.problems.most_common(6):
             print(f'  {count:7d} x {reason}')
-        for path in (summary.csv, summary.bag, summary.plot):
+        for line in events_table(summary):
+            print(line)
+        for path in (summary.csv, summary.events_csv, summary.bag, summary.plot):
             if path is not None:
                 print(f'wrote {path}')
     if summary.damage:

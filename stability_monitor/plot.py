@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib as mpl
@@ -11,8 +12,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon
 
+from .core.events import KINDS, Event
 from .io.table import ResultTable
-from .quantities import POINTS
+from .quantities import POINTS, by_name
 
 #: Points whose leaving the polygon shades the margins plot (the robot tips).
 UNSTABLE_WHEN_OUTSIDE = ('zram', 'fri')
@@ -61,22 +63,61 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
     axis.legend(lines, labels, loc='upper left', fontsize=8)
 
 
-def plot_analysis(table: ResultTable, path: Path, *, title: str = '') -> None:
-    """Draw the three-panel figure into ``path`` (PNG).
+#: Colour of each event kind on the timeline (the points' own colours for theirs).
+EVENT_COLOURS = {'fall': '#000000', 'zmp_cop_disagree': by_name('zmp').colour,
+                 'push': by_name('external_wrench').colour, 'slip': '#17becf',
+                 'flight': '#bcbd22',
+                 **{f'{p}_outside': by_name(p).colour for p in ('fri', 'capture_point', 'zram')}}
+
+
+def _timeline(axis: plt.Axes, table: ResultTable, t: np.ndarray, start_ns: int,
+              events: Sequence[Event]) -> None:
+    """One lane per contact (in contact: a bar) and per kind of event found (its spans)."""
+    lanes: list[str] = []
+    active = table.active
+    for contact in table.contacts:
+        inside = np.array([contact in a.split('+') for a in active], dtype=bool)
+        for begin, end in _unstable_spans(t, inside):
+            axis.broken_barh([(begin, max(end - begin, 1e-3))], (len(lanes) - 0.35, 0.7),
+                             color='#9a9a9a')
+        lanes.append(f'{contact} in contact')
+    for kind in KINDS:
+        spans = [e for e in events if e.kind == kind]
+        for contact in sorted({e.contact for e in spans}):
+            lane = len(lanes)
+            bars = [((e.start_ns - start_ns) * 1e-9, max(e.duration, 1e-3))
+                    for e in spans if e.contact == contact]
+            axis.broken_barh(bars, (lane - 0.35, 0.7), color=EVENT_COLOURS[kind])
+            lanes.append(f'{kind}{f" ({contact})" if contact else ""} ({len(bars)})')
+    axis.set_yticks(range(len(lanes)), lanes, fontsize=8)
+    axis.set_ylim(len(lanes) - 0.5, -0.5)
+    axis.set_title('Contact phases and stability events (events.csv)' if events else
+                   'Contact phases; no stability event')
+    axis.grid(alpha=0.3, axis='x')
+
+
+def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
+                  events: Sequence[Event] = ()) -> None:
+    """Draw the figure into ``path`` (PNG).
 
     Left: the support polygons seen from above with each point's trajectory. Right, top
-    to bottom: signed margins over time (positive inside), spans where the ZRAM or FRI
-    point is outside the polygon shaded; Hdot_G from the model and from the wrenches; the
-    estimated external force and each contact's friction margin.
+    to bottom: a timeline of the contact phases and the stability events; signed margins
+    over time (positive inside), spans where the ZRAM or FRI point is outside the polygon
+    shaded; Hdot_G from the model and from the wrenches; the estimated external force and
+    each contact's friction margin.
     """
     stamps = table.stamps_ns
     t = (stamps - stamps[0]) * 1e-9
-    fig = plt.figure(figsize=(15, 11), layout='constrained')
-    grid = fig.add_gridspec(3, 2, width_ratios=[1.0, 1.35])
+    lanes = len(table.contacts) + len({(e.kind, e.contact) for e in events})
+    fig = plt.figure(figsize=(15, 12 + 0.15 * lanes), layout='constrained')
+    grid = fig.add_gridspec(4, 2, width_ratios=[1.0, 1.35],
+                            height_ratios=[0.25 + 0.12 * lanes, 1.0, 1.0, 1.0])
     top = fig.add_subplot(grid[:, 0])
-    margins = fig.add_subplot(grid[0, 1])
-    rate = fig.add_subplot(grid[1, 1], sharex=margins)
-    external = fig.add_subplot(grid[2, 1], sharex=margins)
+    timeline = fig.add_subplot(grid[0, 1])
+    margins = fig.add_subplot(grid[1, 1], sharex=timeline)
+    rate = fig.add_subplot(grid[2, 1], sharex=timeline)
+    external = fig.add_subplot(grid[3, 1], sharex=timeline)
+    _timeline(timeline, table, t, int(stamps[0]), events)
 
     for _, polygon in table.polygons:
         top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',

@@ -115,6 +115,20 @@ def test_analyze_writes_csv_bag_and_plot(standing_bag: Path, tmp_path: Path) -> 
     assert counts['/stability_monitor/cop'] == SAMPLES
     assert summary.plot is not None
     assert summary.plot.stat().st_size > 20_000
+    # The bag's wrenches are quasi-static (the CoP under the CoM) while the arm swings:
+    # the model ZMP and the CoP disagree by up to 3 cm. events.csv has that one event,
+    # its worst the largest distance in the CSV over its span.
+    with summary.events_csv.open() as stream:
+        events = list(csv.DictReader(stream))
+    assert [e['kind'] for e in events] == ['zmp_cop_disagree']
+    (event,) = events
+    t = np.array([float(r['t']) for r in rows])
+    span = (t >= float(event['start'])) & (t < float(event['end']))
+    distance = np.hypot(*(np.array([float(r[f'zmp_{a}'] or 'nan') - float(r[f'cop_{a}'])
+                                    for r in rows]) for a in 'xy'))
+    assert float(event['worst']) == pytest.approx(distance[span].max(), rel=1e-6)
+    assert (distance[span] > 0.03).mean() > 0.9
+    assert np.nanmax(distance[~span]) <= 0.03
 
 
 def test_results_do_not_depend_on_the_batch_size(standing_bag: Path, tmp_path: Path) -> None:

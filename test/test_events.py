@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import itertools
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from helpers import PARAMS
+from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
 from stability_monitor.core.criteria import GROUND_POINTS, Criteria
 from stability_monitor.core.errors import ConfigError
@@ -252,11 +254,19 @@ def test_foot_tip_and_fall(tmp_path: Path) -> None:
 
 @pytest.mark.sim
 @pytest.mark.parametrize('force', [80.0, 180.0])
-def test_push(tmp_path: Path, force: float) -> None:
+def test_push(tmp_path: Path, force: float, capsys: pytest.CaptureFixture[str]) -> None:
     """A lateral push on the torso: a ``push`` event within 30 ms of its start, as large
     as the push; at 80 N the robot recovers (no fall), at 180 N it falls and the ``fall``
-    event comes before it reaches the floor."""
+    event comes before it reaches the floor. ``analyze`` prints the events' table."""
     run = simulate(tmp_path, 'push', push_force=force)
+    assert main(['analyze', str(run.bag), '--params', str(PARAMS), '--out',
+                 str(tmp_path / 'cli'), '--no-bag']) == 0
+    printed = capsys.readouterr().out
+    assert f'{len(run.summary.events)} stability events:' in printed
+    assert re.search(r'^ +1\.00\d +1\d\d ms  push +\d+(\.\d)? N$', printed, re.MULTILINE)
+    assert (tmp_path / 'cli' / 'events.csv').read_text() == (
+        run.summary.csv.parent / 'events.csv').read_text()
+    assert (tmp_path / 'cli' / 'stability.png').stat().st_size > 20_000
     events = _events(run)
     truth = np.linalg.norm(run.recording.truth['external_force'], axis=1)
     start = _time(run, int(np.flatnonzero(truth > 0)[0]))

@@ -102,13 +102,19 @@ class Event:
         """Its length [s]."""
         return (self.end_ns - self.start_ns) * 1e-9
 
+    @property
+    def worst_text(self) -> str:
+        """``worst`` for a person: mm for lengths, then its unit."""
+        unit = UNITS[self.kind]
+        if unit == 'm':
+            return f'{self.worst * 1000:.0f} mm'
+        return f'{self.worst:.3g}' + (f' {unit}' if unit != '1' else '')
+
     def describe(self) -> str:
         """One line for a person: what, where, how long, how bad."""
         about = self.point or self.contact
-        worst = (f'{self.worst * 1000:.0f} mm' if UNITS[self.kind] == 'm'
-                 else f'{self.worst:.3g} {UNITS[self.kind]}'.replace(' 1', ''))
         return (f'{self.kind}{f" ({about})" if about else ""} at {format_stamp(self.start_ns)}'
-                f' for {self.duration * 1000:.0f} ms, worst {worst}')
+                f' for {self.duration * 1000:.0f} ms, worst {self.worst_text}')
 
 
 #: A track's rows: ``(states, values)``, both (n,): 1 holds, 0 does not, -1 unknown.

@@ -51,6 +51,11 @@ class ResultTable:
         return self._values[:len(self._stamps)]
 
     @property
+    def active(self) -> list[str]:
+        """The active contacts of each row, as in the ``contacts`` column (``a+b``)."""
+        return self._active
+
+    @property
     def stamps_ns(self) -> np.ndarray:
         """Header stamps [ns] of the rows."""
         return np.asarray(self._stamps, dtype=np.int64)
