@@ -21,6 +21,7 @@ from helpers import PARAMS, URDF
 from ros_helpers import Collector, new_domain, node_process, play_process
 from stability_monitor.analyze import NODE_NAMESPACE, analyze
 from stability_monitor.core import load_params
+from stability_monitor.core.events import KINDS
 from stability_monitor.io.bag import TYPESTORE
 from stability_monitor.outputs import POINT, POLYGON_TOPIC, VECTOR, WRENCH, streams
 from stability_monitor.sim.humanoid import HumanoidSim
@@ -165,6 +166,26 @@ def test_every_sample_processed_without_loss(run: str, request: pytest.FixtureRe
         print(f'missing from {(missing[0] - min(expected)) * 1e-9:.3f} s to '
               f'{(missing[-1] - min(expected)) * 1e-9:.3f} s')
     assert set(received) == expected
+
+
+def test_live_events_equal_analyze(recorded, full_rate_run) -> None:
+    """At 1 kHz, the node's ``/diagnostics`` balance status counts the stability events
+    analyze found (those over before the bag ended: the node never sees the end), and
+    names the last."""
+    summary = recorded[2]
+    _, messages = full_rate_run
+    balance = [status for raw in messages['/diagnostics'] for status in
+               TYPESTORE.deserialize_cdr(bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray'
+                                         ).status if status.name.endswith(': balance')]
+    values = {kv.key: kv.value for kv in balance[-1].values}
+    wait = round(load_params(PARAMS).events.min_duration * 1e9)
+    ended = [e for e in summary.events if e.end_ns + wait <= summary.table.stamps_ns[-1]]
+    print('analyze:', *(e.describe() for e in summary.events), sep='\n  ')
+    print('node:', values)
+    assert ended
+    assert {k: int(v) for k, v in values.items() if k.startswith('events: ')} == {
+        f'events: {kind}': sum(e.kind == kind for e in ended) for kind in KINDS}
+    assert values['last event'] == max(ended, key=lambda e: e.end_ns).describe()
 
 
 def test_live_outputs_equal_analyze(live_run) -> None:
