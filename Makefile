@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
-EXTRAS ?= ros,sim,test
+EXTRAS ?= ros,sim,test,fleet
 
 # Keep every DDS participant of tests and tools on this host.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -77,6 +78,45 @@ def _analyze(args: argparse.Namespace) -> int:
         reason, _ = summary.problems.most_common(1)[0]
         print(f'{PROG} analyze: error: none of the {summary.samples} joint_states samples '
               f'could be analysed ({reason}); the CSV has their empty rows', file=sys.stderr)
+        return 1
+    return 0
+
+
+def _batch(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .batch import batch
+
+    show = sys.stderr.isatty() and not args.quiet
+    with Progress(TextColumn('batch'), BarColumn(), TextColumn('{task.completed}/'
+                  '{task.total} bags'), TimeElapsedColumn(), disable=not show,
+                  transient=True) as bar:
+        task = bar.add_task('batch', total=len(args.bags))
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = batch(args.bags, args.params, args.out, jobs=args.jobs,
+                       scheduler=args.scheduler, urdf=args.urdf, write_bag=not args.no_bag,
+                       write_plot=not args.no_plot, progress=progress)
+    if not args.quiet:
+        where = f'on {args.scheduler}' if args.scheduler else \
+            f'with {args.jobs or os.cpu_count()} local worker(s)'
+        print(f'{len(result.rows)} bags: {result.analysed} analysed {where}, '
+              f'{result.skipped} already done, in {result.seconds:.1f} s; '
+              f'{sum(r["events"] for r in result.rows)} events')
+        for row in sorted(result.rows, key=lambda r: -r['fall_events'])[:5]:
+            if row['fall_events']:
+                print(f'  {row["bag"]}: {row["fall_events"]} fall(s), '
+                      f'{row["fri_outside_events"]} fri_outside, {row["push_events"]} push')
+        print(f'wrote {result.fleet} and {result.events_path}')
+    for row in result.rows:
+        if row['error']:
+            print(f'{PROG} batch: {row["bag"]} ({row["status"]}): {row["error"]}',
+                  file=sys.stderr)
+    if result.failed:
+        print(f'{PROG} batch: error: {len(result.failed)} of {len(result.rows)} bags did not '
+              'analyse cleanly (their rows in fleet.parquet say why)', file=sys.stderr)
         return 1
     return 0
 
@@ -169,6 +209,28 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('--no-plot', action='store_true', help='do not write stability.png')
     analyze.add_argument('-q', '--quiet', action='store_true', help='print errors only')
     analyze.set_defaults(run=_analyze)
+
+    fleet = sub.add_parser(
+        'batch', help='analyse many bags in parallel (local cores or a Dask cluster)',
+        description='Run analyze on every bag (outputs in OUT/<bag name>/), in parallel, '
+                    'then write OUT/fleet.parquet (one row per bag) and OUT/events.parquet '
+                    '(every stability event). Bags already analysed with the same '
+                    'parameters and version are skipped; a bag that fails is a row with '
+                    'its error.')
+    fleet.add_argument('bags', type=Path, nargs='+', metavar='BAG', help='rosbag2 directories')
+    fleet.add_argument('--params', type=Path, required=True,
+                       help='ROS 2 parameter file (one for every bag)')
+    fleet.add_argument('--out', type=Path, required=True, help='output folder')
+    fleet.add_argument('--jobs', type=int, default=None,
+                       help='local worker processes (default: the CPU count)')
+    fleet.add_argument('--scheduler', metavar='ADDRESS',
+                       help='Dask distributed scheduler (tcp://host:8786); bags and --out '
+                            'must be on storage every worker sees')
+    fleet.add_argument('--urdf', help='URDF file (overrides robot_description_file)')
+    fleet.add_argument('--no-bag', action='store_true', help='do not write stability.mcap')
+    fleet.add_argument('--no-plot', action='store_true', help='do not write stability.png')
+    fleet.add_argument('-q', '--quiet', action='store_true', help='print errors only')
+    fleet.set_defaults(run=_batch)
 
     init = sub.add_parser(
         'init', help='write a first parameter file for a biped or humanoid URDF',
