@@ -43,7 +43,7 @@ Kinds, with their condition and ``worst`` (the extreme over the span):
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -58,7 +58,7 @@ from .flags import (
 )
 from .params import EventParams
 
-__all__ = ['KINDS', 'Event', 'EventDetector', 'format_stamp']
+__all__ = ['KINDS', 'Event', 'EventDetector', 'EventRows', 'format_stamp']
 
 #: Every kind of event, in the order of the tables.
 KINDS = ('fall', 'fri_outside', 'capture_point_outside', 'zram_outside', 'zmp_cop_disagree',
@@ -117,8 +117,47 @@ class Event:
                 f' for {self.duration * 1000:.0f} ms, worst {self.worst_text}')
 
 
+@dataclass(frozen=True)
+class EventRows:
+    """The columns of :class:`~.criteria.Criteria` the events are found from (copies).
+
+    The node keeps these for a few tens of rows and hands them over together: the
+    detector's cost is per call, and the events do not depend on the batches.
+    """
+
+    stamp_ns: np.ndarray  # (n,)
+    flags: np.ndarray  # (n,)
+    margins: np.ndarray  # (n, P), GROUND_POINTS order
+    zmp_cop: np.ndarray  # (n, 2): model ZMP - CoP
+    external_force: np.ndarray  # (n, 3)
+    friction_margin: np.ndarray  # (n, C)
+    active: np.ndarray  # (n, C)
+    vertical_reaction: np.ndarray  # (n,)
+    com_vz: np.ndarray  # (n,)
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+    @classmethod
+    def of(cls, criteria: Criteria) -> EventRows:
+        """The event columns of a batch of criteria."""
+        return cls(criteria.stamp_ns.copy(), criteria.flags.copy(), criteria.margins.copy(),
+                   criteria.zmp - criteria.cop, criteria.external_wrench[:, :3].copy(),
+                   criteria.friction[:, :, 2].copy(), criteria.active.copy(),
+                   criteria.ground_reaction_measured[:, 2].copy(),
+                   criteria.com_velocity[:, 2].copy())
+
+    @classmethod
+    def join(cls, parts: Sequence[EventRows]) -> EventRows:
+        """Consecutive batches as one."""
+        if len(parts) == 1:
+            return parts[0]
+        return cls(*(np.concatenate([getattr(p, f.name) for p in parts])
+                     for f in fields(cls)))
+
+
 #: A track's rows: ``(states, values)``, both (n,): 1 holds, 0 does not, -1 unknown.
-Rows = Callable[[Criteria, np.ndarray], tuple[np.ndarray, np.ndarray]]
+Rows = Callable[[EventRows, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass
@@ -220,8 +259,8 @@ class _Track:
                      self.contact)
 
 
-def _known(criteria: Criteria) -> np.ndarray:
-    return np.asarray((criteria.flags & (FAILED | CONTACT_UNKNOWN)) == 0)
+def _known(rows: EventRows) -> np.ndarray:
+    return np.asarray((rows.flags & (FAILED | CONTACT_UNKNOWN)) == 0)
 
 
 def _states(holds: np.ndarray, known: np.ndarray) -> np.ndarray:
@@ -254,10 +293,11 @@ class EventDetector:
             _Track('flight', self._flight, True),
         ]
 
-    def add(self, criteria: Criteria) -> list[Event]:
+    def add(self, batch: Criteria | EventRows) -> list[Event]:
         """Take a batch of rows (in stamp order); return the events that ended for good."""
-        if not len(criteria):
+        if not len(batch):
             return []
+        criteria = batch if isinstance(batch, EventRows) else EventRows.of(batch)
         known = _known(criteria)
         stamps = criteria.stamp_ns
         states, values = self.fall.rows(criteria, known)
@@ -287,45 +327,45 @@ class EventDetector:
     def _outside(point: str) -> Rows:
         column = GROUND_POINTS.index(point)
 
-        def rows(criteria: Criteria, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def rows(criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             margin = criteria.margins[:, column]
             if point in ('fri', 'zmp'):
                 known = known & ((criteria.flags & OTHERS_UNKNOWN) == 0)
             return _states(np.nan_to_num(margin, nan=1.0) < 0.0, known), margin
         return rows
 
-    def _disagree(self, criteria: Criteria, known: np.ndarray
+    def _disagree(self, criteria: EventRows, known: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
-        distance = np.linalg.norm(criteria.zmp - criteria.cop, axis=1)
+        distance = np.hypot(criteria.zmp_cop[:, 0], criteria.zmp_cop[:, 1])
         known = known & ((criteria.flags & (ACCELERATION_UNKNOWN | OTHERS_UNKNOWN)) == 0)
         holds = np.nan_to_num(distance, nan=0.0) > self.params.zmp_cop_distance
         return _states(holds, known), distance
 
-    def _push(self, criteria: Criteria, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        force = np.linalg.norm(criteria.external_wrench[:, :3], axis=1)
+    def _push(self, criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        force = np.linalg.norm(criteria.external_force, axis=1)
         known = known & ((criteria.flags & (ACCELERATION_UNKNOWN | OTHERS_UNKNOWN)) == 0)
         return _states(np.nan_to_num(force, nan=0.0) > self.push_force, known), force
 
     @staticmethod
     def _slip(k: int) -> Rows:
-        def rows(criteria: Criteria, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            margin = np.where(criteria.active[:, k], criteria.friction[:, k, 2], np.nan)
+        def rows(criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            margin = np.where(criteria.active[:, k], criteria.friction_margin[:, k], np.nan)
             return _states(np.nan_to_num(margin, nan=1.0) < 0.0, known), margin
         return rows
 
     @staticmethod
-    def _flight(criteria: Criteria, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _flight(criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         holds = (criteria.flags & FLIGHT) != 0
         known = (criteria.flags & FAILED) == 0
-        return _states(holds, known), criteria.ground_reaction_measured[:, 2]
+        return _states(holds, known), criteria.vertical_reaction
 
-    def _fall(self, criteria: Criteria, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _fall(self, criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         flags = criteria.flags
         margin = criteria.margins[:, GROUND_POINTS.index('gcom')]
         no_ground = (flags & (FLIGHT | NO_SUPPORT)) != 0
         known = known | (no_ground & ((flags & FAILED) == 0))
         falling = no_ground | (np.nan_to_num(margin, nan=1.0) < 0.0)
-        descending = np.nan_to_num(criteria.com_velocity[:, 2], nan=0.0) < -self.params.fall_speed
+        descending = np.nan_to_num(criteria.com_vz, nan=0.0) < -self.params.fall_speed
         # 1: starts or goes on; 0: not falling; -1: falling but not descending (goes on if
         # started, does not start), or unknown.
         states = np.where(falling & descending, 1, np.where(falling, -1, 0))

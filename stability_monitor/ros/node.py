@@ -47,7 +47,7 @@ from ..core import (
 from ..core.criteria import Criteria
 from ..core.diagnostics import balance, describe
 from ..core.errors import ConfigError
-from ..core.events import KINDS, Event, EventDetector
+from ..core.events import KINDS, Event, EventDetector, EventRows
 from ..core.flags import ERROR, OK, WARN
 from ..core.params import (
     NODE_NAME,
@@ -91,6 +91,10 @@ MAX_BATCH = 32
 #: callbacks run back to back (the node is behind: their messages came long ago), only
 #: after this much more [s].
 BACKLOG_GRACE = 0.05
+
+#: Rows kept before the event detector sees them together (its cost is per call; the
+#: events do not depend on it); the diagnostics timer hands over the rest.
+EVENT_ROWS = 50
 
 #: Wall-clock seconds without a joint_states message after which /diagnostics says so.
 INPUT_SILENCE = 1.0
@@ -140,6 +144,8 @@ class StabilityMonitorNode(Node):
         self.events: EventDetector | None = None
         self.event_counts = dict.fromkeys(KINDS, 0)  # events that ended, by kind
         self.last_event = ''
+        self._event_rows: list[EventRows] = []
+        self._event_row_count = 0
         self._last_diagnostics = -math.inf
         self._last_markers = 0
         self._last_log: dict[str, float] = {}
@@ -307,8 +313,10 @@ class StabilityMonitorNode(Node):
         assert monitor is not None
         first = self._rows
         self._rows += len(criteria)
-        assert self.events is not None
-        self._ended(self.events.add(criteria))
+        self._event_rows.append(EventRows.of(criteria))
+        self._event_row_count += len(criteria)
+        if self._event_row_count >= EVENT_ROWS:
+            self._find_events()
         keep = [i for i in range(len(criteria)) if (first + i) % self.params.publish_every == 0]
         if keep:
             self._publish(criteria, keep)
@@ -322,6 +330,7 @@ class StabilityMonitorNode(Node):
             state = balance(criteria, row)
             if state is not None:
                 level, message = state
+                assert self.events is not None
                 ongoing = self.events.ongoing()
                 if ongoing:  # confirmed events under way
                     message += '; under way: ' + ', '.join(
@@ -329,6 +338,13 @@ class StabilityMonitorNode(Node):
                         f'{e.duration * 1000:.0f} ms' for e in ongoing)
                     level = max(level, ERROR if ongoing[0].kind == 'fall' else WARN)
                 self.balance_status.set(level, message, now)
+
+    def _find_events(self) -> None:
+        """Hand the rows kept to the event detector."""
+        if self.events is not None and self._event_rows:
+            self._ended(self.events.add(EventRows.join(self._event_rows)))
+        self._event_rows.clear()
+        self._event_row_count = 0
 
     def _ended(self, events: list[Event]) -> None:
         """Count and log events that ended; /diagnostics carries the counts and the last."""
@@ -367,6 +383,7 @@ class StabilityMonitorNode(Node):
             return response
         self.session.flush()
         self.session.reset()
+        self._find_events()
         if self.events is not None:
             self._ended(self.events.finish())
         response.success = True
@@ -411,6 +428,7 @@ class StabilityMonitorNode(Node):
         Also say so when joint states stopped coming (the last status would be stale).
         """
         now = self.clock()
+        self._find_events()
         if self._last_arrival is not None:
             silent = time.monotonic() - self._last_arrival
             if silent > INPUT_SILENCE:
