@@ -143,7 +143,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         damage = bag.damage
     csv = out_dir / 'stability.csv'
     table.write_csv(csv)
-    events.sort(key=lambda e: e.start_ns)
+    events.sort(key=Event.order)  # one order, whatever the batches
     events_csv = out_dir / 'events.csv'
     write_events(events_csv, events)
     plot = None

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from helpers import PARAMS
@@ -65,7 +65,7 @@ def detect(criteria: Criteria, cuts: list[int] | None = None,
     for start, stop in itertools.pairwise(bounds):
         if stop > start:
             found += detector.add(subset(criteria, start, stop))
-    return found + detector.finish()
+    return sorted(found + detector.finish(), key=Event.order)
 
 
 FRI = GROUND_POINTS.index('fri')
@@ -159,6 +159,9 @@ def test_a_fall_ends_the_other_spans_and_starts_none() -> None:
 
 
 @settings(max_examples=60, deadline=None)
+# Two kinds starting on one row, ending in different calls (the order was the calls').
+@example([(33, 5, -0.25), (38, 1, -0.015625)], [44], 0, 0)
+@example([(33, 5, -0.25), (42, 1, -0.015625)], [], 0, 0)
 @given(st.lists(st.tuples(st.integers(0, 399), st.integers(1, 40),
                           st.floats(-0.3, -0.001)), max_size=12),
        st.lists(st.integers(1, 399), max_size=8), st.integers(0, 399), st.integers(0, 60))
@@ -166,7 +169,7 @@ def test_the_events_do_not_depend_on_the_batches(spans: list[tuple[int, int, flo
                                                  cuts: list[int], unknown_at: int,
                                                  unknown_for: int) -> None:
     """Rows one at a time (the node), in any batches, or all at once (analyze): the same
-    events, whatever the spans, gaps and unknown rows."""
+    events (in their one order), whatever the spans, gaps and unknown rows."""
     data = rows(400)
     for start, length, margin in spans:
         data.margins[start:start + length, FRI] = margin

@@ -110,6 +110,10 @@ class Event:
             return f'{self.worst * 1000:.0f} mm'
         return f'{self.worst:.3g}' + (f' {unit}' if unit != '1' else '')
 
+    def order(self) -> tuple[int, int, str, str, int]:
+        """The key of the one order of events: by start, then kind, point, contact."""
+        return self.start_ns, KINDS.index(self.kind), self.point, self.contact, self.end_ns
+
     def describe(self) -> str:
         """One line for a person: what, where, how long, how bad."""
         about = self.point or self.contact
@@ -308,14 +312,14 @@ class EventDetector:
             # A fall ends every other span and starts none while it lasts.
             states = np.where(falling, 0, states)
             done += track.add(stamps, states, values, self.min_duration_ns)
-        return sorted(done, key=lambda e: (e.start_ns, KINDS.index(e.kind)))
+        return sorted(done, key=Event.order)
 
     def finish(self) -> list[Event]:
         """The data ended: every span still open becomes an event."""
         done = self.fall.finish(self.min_duration_ns)
         for track in self.tracks:
             done += track.finish(self.min_duration_ns)
-        return sorted(done, key=lambda e: (e.start_ns, KINDS.index(e.kind)))
+        return sorted(done, key=Event.order)
 
     def ongoing(self) -> list[Event]:
         """The events under way (lasted ``min_duration``; end = the latest row)."""
