@@ -291,9 +291,9 @@ def batch(bags: Sequence[Path], params_path: Path, out: Path, *, jobs: int | Non
                           '(pyarrow)') from err
     if not bags:
         raise ConfigError('batch: no bag given')
+    if jobs is not None and jobs < 1:
+        raise ConfigError(f'--jobs must be at least 1, not {jobs}')
     workers = jobs or os.cpu_count() or 1
-    if workers < 1:
-        raise ConfigError(f'--jobs must be at least 1, not {workers}')
     params_path = params_path.resolve()
     key = run_key(params_path, urdf, write_bag, write_plot)
     out.mkdir(parents=True, exist_ok=True)

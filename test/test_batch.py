@@ -153,6 +153,9 @@ def test_cli_and_the_readme_query(fleet: list[Path], tmp_path: Path,
     assert 'batch: damaged (partial): damaged: ' in printed.err
     assert (out / 'fall' / 'stability.png').exists()
     assert not (out / 'fall' / 'stability.mcap').exists()
+    assert main(['batch', str(fleet[0]), '--params', str(PARAMS), '--out', str(out),
+                 '--jobs', '0']) == 1
+    assert 'batch: error: --jobs must be at least 1, not 0' in capsys.readouterr().err
     readme = (ROOT / 'README.md').read_text()
     query = re.search(r'```sql\n(.*?)```', readme, re.DOTALL)
     assert query is not None
