@@ -156,6 +156,25 @@ def test_encoders_round_trip(stamp: int, frame: str, values: list[float], count:
     assert [[p.x, p.y, p.z] for p in polygon.polygon.points] == points.tolist()
 
 
+@settings(max_examples=50, deadline=None)
+@given(stamps, frames, st.lists(st.integers(1, 9), min_size=1, max_size=12), st.data())
+def test_polygons_are_each_rows_polygon(stamp: int, frame: str, counts: list[int],
+                                        data: st.DataObject) -> None:
+    """The column encoder gives each row's :meth:`polygon` message, byte for byte."""
+    encoder = StampedEncoder(frame)
+    n = len(counts)
+    vertices = np.array(data.draw(st.lists(finite, min_size=n * 18, max_size=n * 18))
+                        ).reshape(n, 9, 2)
+    heights = np.array(data.draw(st.lists(finite, min_size=n, max_size=n)))
+    stamps_ns = stamp + 1000 * np.arange(n)
+    out = encoder.polygons(stamps_ns, vertices, np.array(counts), heights)
+    assert out == [encoder.polygon(int(s), np.column_stack([v[:c], np.full(c, h)]))
+                   for s, v, c, h in zip(stamps_ns, vertices, counts, heights, strict=True)]
+    values = vertices[:, :3, 0]
+    assert encoder.records(stamps_ns, values).tobytes() == b''.join(
+        encoder.triple(int(s), v) for s, v in zip(stamps_ns, values, strict=True))
+
+
 def test_truncated_and_foreign_buffers_are_refused() -> None:
     raw = messages.joint_state(5, ('a', 'b'), np.array([1.0, 2.0]))
     with pytest.raises(CdrError):

@@ -9,7 +9,13 @@ import pytest
 
 from stability_monitor.core import RobotModel, StabilityMonitor
 from stability_monitor.io.decode import typestore
-from stability_monitor.io.scene import MARKER_ARRAY, TF_MESSAGE, RobotTf, markers
+from stability_monitor.io.scene import (
+    MARKER_ARRAY,
+    TF_MESSAGE,
+    RobotTf,
+    markers,
+    quaternions_xyzw,
+)
 from stability_monitor.quantities import POINTS
 
 SPHERE, LINE_STRIP, ADD, DELETE = 2, 4, 0, 2
@@ -69,3 +75,51 @@ def test_tf_places_every_link_where_pinocchio_does(robot: RobotModel) -> None:
         expected = data.oMf[robot.model.getFrameId(frame.name)]
         assert placement(frame.name).isApprox(expected, 1e-9), frame.name
     assert all(t.header.stamp.nanosec == 123 for t in tf.transforms)
+
+
+def test_tf_messages_equal_the_generic_serialization(robot: RobotModel) -> None:
+    """The templated column of /tf messages against rosbags' serializer, per message."""
+    rng = np.random.default_rng(7)
+    tf = RobotTf(robot, 'world')
+    types = typestore().types
+    qs = []
+    for _ in range(20):
+        q = pin.randomConfiguration(robot.model, -np.ones(robot.model.nq),
+                                    np.ones(robot.model.nq))
+        q[3:7] = pin.Quaternion(pin.exp3(rng.normal(size=3) * 2)).coeffs()
+        qs.append(q)
+    stamps = 1_700_000_000_000_000_000 + np.arange(20) * 20_000_000 - 3
+    out = tf.messages(stamps, np.array(qs))
+    data = robot.model.createData()
+    names = robot.model.frames
+    for raw, stamp, q in zip(out, stamps.tolist(), qs, strict=True):
+        pin.framesForwardKinematics(robot.model, data, q)
+        placements = data.oMf
+        pairs = [(None, tf.root), *tf.links]
+        expected = types['tf2_msgs/msg/TFMessage'](transforms=[RobotTf._transform(
+            stamp, 'world' if parent is None else str(names[parent].name),
+            str(names[child].name),
+            placements[child] if parent is None else placements[parent].actInv(
+                placements[child])) for parent, child in pairs])
+        reference = bytes(typestore().serialize_cdr(expected, TF_MESSAGE))
+        assert len(raw) == len(reference)
+        got = typestore().deserialize_cdr(raw, TF_MESSAGE)
+        for a, b in zip(got.transforms, expected.transforms, strict=True):
+            assert (a.header, a.child_frame_id) == (b.header, b.child_frame_id)
+            for field in ('translation', 'rotation'):
+                u, v = getattr(a.transform, field), getattr(b.transform, field)
+                for axis in 'xyzw'[:3 + (field == 'rotation')]:
+                    assert getattr(u, axis) == pytest.approx(getattr(v, axis), abs=1e-14)
+    assert tf.message(int(stamps[0]), qs[0]) == out[0]
+    assert tf.messages(stamps[:0], np.array(qs)[:0]) == []
+
+
+def test_quaternions_are_eigens() -> None:
+    """Every branch (trace positive, each diagonal element largest) as pin.Quaternion."""
+    rng = np.random.default_rng(3)
+    rotations = [pin.exp3(rng.normal(size=3) * 3) for _ in range(200)]
+    rotations += [pin.exp3(np.pi * axis) for axis in np.eye(3)]  # trace -1, each axis
+    got = quaternions_xyzw(np.array(rotations))
+    expected = np.array([pin.Quaternion(r).coeffs() for r in rotations])
+    assert np.abs(got - expected).max() < 1e-15
+    assert {int(np.argmax(np.diag(r))) for r in rotations if np.trace(r) <= 0} == {0, 1, 2}

@@ -193,6 +193,13 @@ class StampedEncoder:
 
         ``k = 3``: :meth:`triple` messages; ``k = 6``: ``WrenchStamped`` (force, torque).
         """
+        records = self.records(stamps_ns, values)
+        buffer = records.tobytes()
+        size = records.shape[1]
+        return [buffer[k:k + size] for k in range(0, len(buffer), size)]
+
+    def records(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The messages of :meth:`many` as rows of an (n, size) uint8 array."""
         n = len(stamps_ns)
         layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
                            ('frame', f'V{len(self._frame)}'), ('pad', f'V{len(self._pad8)}'),
@@ -204,14 +211,46 @@ class StampedEncoder:
         records['nanosec'] = nanosec
         records['frame'] = np.void(self._frame)
         records['values'] = values
-        buffer = records.tobytes()
-        size = layout.itemsize
-        return [buffer[i * size:(i + 1) * size] for i in range(n)]
+        return records.view(np.uint8).reshape(n, layout.itemsize)
 
     def polygon(self, stamp_ns: int, points: np.ndarray) -> bytes:
         """A ``PolygonStamped`` from an (N, 3) array [m]."""
         body = np.ascontiguousarray(points, dtype='<f4').tobytes()
         return self._header(stamp_ns) + self._pad4 + _U32.pack(len(points)) + body
+
+    def polygons(self, stamps_ns: np.ndarray, vertices: np.ndarray, counts: np.ndarray,
+                 heights: np.ndarray) -> list[bytes]:
+        """Many :meth:`polygon` messages: row ``i`` the first ``counts[i]`` of its vertices.
+
+        Args:
+            stamps_ns: (n,) stamps [ns].
+            vertices: (n, H, 2) x, y of each row's vertices [m].
+            counts: (n,) vertices of each row (at least 1).
+            heights: (n,) z of each row's vertices [m].
+        """
+        out: list[bytes] = [b''] * len(stamps_ns)
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+        for count in np.unique(counts).tolist():
+            rows = np.flatnonzero(counts == count)
+            layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+                               ('frame', f'V{len(self._frame)}'),
+                               ('pad', f'V{len(self._pad4)}'), ('count', '<u4'),
+                               ('points', '<f4', (count, 3))])
+            records = np.zeros(len(rows), dtype=layout)
+            records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
+            records['sec'] = sec[rows]
+            records['nanosec'] = nanosec[rows]
+            records['frame'] = np.void(self._frame)
+            records['count'] = count
+            points = np.empty((len(rows), count, 3))
+            points[:, :, :2] = vertices[rows, :count]
+            points[:, :, 2] = np.asarray(heights)[rows, None]
+            records['points'] = points
+            buffer = records.tobytes()
+            size = layout.itemsize
+            for k, row in enumerate(rows.tolist()):
+                out[row] = buffer[k * size:(k + 1) * size]
+        return out
 
 
 class _Buffer:

@@ -40,30 +40,47 @@ class OutputBag:
         self._description = False
 
     def write(self, criteria: Criteria, log_times: list[int]) -> None:
-        """Write every defined output of a batch, topic by topic."""
+        """Write every defined output of a batch, topic by topic (each a column at once)."""
         writer, encoder = self.writer, self.encoder
         if not self._description and log_times:
             writer.write('/robot_description', STRING, log_times[0], string(self.robot.urdf))
             self._description = True
-        stamps = criteria.stamp_ns.tolist()
         times = np.asarray(log_times, dtype=np.int64)
         for stream in streams(self.contacts):
             values = stream_values(criteria, stream)
             defined = np.isfinite(values).all(axis=1)
-            data = encoder.many(criteria.stamp_ns[defined], values[defined])
             writer.write_many(f'{NODE_NAMESPACE}/{stream.topic}', stream.msgtype,
-                              times[defined].tolist(), data)
-        polygon_topic = f'{NODE_NAMESPACE}/{POLYGON_TOPIC}'
-        markers_topic = f'{NODE_NAMESPACE}/markers'
-        for i, (stamp, log_time) in enumerate(zip(stamps, log_times, strict=True)):
-            points = polygon_points(criteria, i)
-            if points is not None:
-                writer.write(polygon_topic, POLYGON, log_time, encoder.polygon(stamp, points))
-            q = criteria.q[i]
-            if stamp - self._last_tf >= TF_PERIOD_NS and np.isfinite(q).all():
+                              times[defined],
+                              encoder.records(criteria.stamp_ns[defined], values[defined]))
+        # Written as the node publishes them: a topic appears with its first message.
+        shown = criteria.polygon_count > 0
+        if shown.any():
+            writer.write_many(f'{NODE_NAMESPACE}/{POLYGON_TOPIC}', POLYGON, times[shown],
+                              encoder.polygons(criteria.stamp_ns[shown],
+                                               criteria.polygon[shown],
+                                               criteria.polygon_count[shown],
+                                               criteria.ground_z[shown]))
+        tf_rows, marker_rows = self._paced_rows(criteria)
+        if tf_rows:
+            writer.write_many('/tf', TF_MESSAGE, times[tf_rows],
+                              self.tf.messages(criteria.stamp_ns[tf_rows],
+                                               criteria.q[tf_rows]))
+        if marker_rows:
+            writer.write_many(f'{NODE_NAMESPACE}/markers', MARKER_ARRAY, times[marker_rows],
+                              [markers(criteria, i, polygon_points(criteria, i),
+                                       self.params.world_frame) for i in marker_rows])
+
+    def _paced_rows(self, criteria: Criteria) -> tuple[list[int], list[int]]:
+        """The rows of ``/tf`` (50 Hz, defined configurations) and of the markers."""
+        tf_rows: list[int] = []
+        marker_rows: list[int] = []
+        known = np.isfinite(criteria.q).all(axis=1).tolist()
+        period = self.markers_period
+        for i, stamp in enumerate(criteria.stamp_ns.tolist()):
+            if stamp - self._last_tf >= TF_PERIOD_NS and known[i]:
                 self._last_tf = stamp
-                writer.write('/tf', TF_MESSAGE, log_time, self.tf.message(stamp, q))
-            if self.markers_period and stamp - self._last_markers >= self.markers_period:
+                tf_rows.append(i)
+            if period and stamp - self._last_markers >= period:
                 self._last_markers = stamp
-                writer.write(markers_topic, MARKER_ARRAY, log_time,
-                             markers(criteria, i, points, self.params.world_frame))
+                marker_rows.append(i)
+        return tf_rows, marker_rows

@@ -118,21 +118,59 @@ class RobotTf:
         if root is None:
             raise ValueError('the model has no root link')
         self.root = root
+        self._layout: _TfLayout | None = None
 
     def message(self, stamp_ns: int, q: np.ndarray) -> bytes:
         """A serialized ``TFMessage`` for the configuration ``q``."""
-        t = _types()
-        pin.framesForwardKinematics(self.model, self.data, q)
-        placements = self.data.oMf
-        names = self.model.frames
-        transforms = [self._transform(stamp_ns, self.world_frame, str(names[self.root].name),
-                                      placements[self.root])]
-        for parent, child in self.links:
-            transforms.append(self._transform(
-                stamp_ns, str(names[parent].name), str(names[child].name),
-                placements[parent].actInv(placements[child])))
-        message = t['tf2_msgs/msg/TFMessage'](transforms=transforms)
-        return bytes(typestore().serialize_cdr(message, TF_MESSAGE))
+        return self.messages(np.array([stamp_ns], dtype=np.int64), q[None])[0]
+
+    def messages(self, stamps_ns: np.ndarray, qs: np.ndarray) -> list[bytes]:
+        """Serialized ``TFMessage`` for each configuration of ``qs`` (n, nq).
+
+        One layout for every message (the frame names do not change): a template
+        serialized once, then the stamps and the transforms written into its copies.
+        """
+        n = len(stamps_ns)
+        if not n:
+            return []
+        if self._layout is None:
+            self._layout = _TfLayout(self)
+        layout = self._layout
+        frames = layout.frames
+        count = len(frames)
+        rotations = np.empty((n, count, 3, 3))
+        translations = np.empty((n, count, 3))
+        model, data = self.model, self.data
+        for k in range(n):
+            pin.framesForwardKinematics(model, data, qs[k])
+            placements = data.oMf
+            for j, frame in enumerate(frames):
+                placement = placements[frame]
+                rotations[k, j] = placement.rotation
+                translations[k, j] = placement.translation
+        # The root from the world, every other link from its parent: parent^-1 * child.
+        parent_r = rotations[:, layout.parents]
+        parent_t = translations[:, layout.parents]
+        child_r = rotations[:, layout.children]
+        relative_r = np.matmul(np.swapaxes(parent_r, -1, -2), child_r)
+        relative_t = np.matmul(np.swapaxes(parent_r, -1, -2),
+                               (translations[:, layout.children] - parent_t)[..., None])[..., 0]
+        relative_r[:, 0] = child_r[:, 0]
+        relative_t[:, 0] = translations[:, layout.children[0]]
+        values = np.empty((n, len(layout.children), 7))
+        values[..., :3] = relative_t
+        values[..., 3:] = quaternions_xyzw(relative_r)
+        out = np.repeat(layout.template[None], n, axis=0)
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+        stamp = np.empty((n, 2), dtype='<u4')
+        stamp[:, 0] = sec.astype('<i4').view('<u4')
+        stamp[:, 1] = nanosec
+        out[:, layout.stamp_bytes] = np.repeat(stamp.view(np.uint8), len(layout.children),
+                                               axis=0).reshape(n, -1)
+        out[:, layout.value_bytes] = values.astype('<f8').view(np.uint8).reshape(n, -1)
+        buffer = out.tobytes()
+        size = out.shape[1]
+        return [buffer[k:k + size] for k in range(0, len(buffer), size)]
 
     @staticmethod
     def _transform(stamp_ns: int, parent: str, child: str, placement: pin.SE3) -> Any:
@@ -152,3 +190,85 @@ def string(text: str) -> bytes:
     """A serialized ``std_msgs/String``."""
     return bytes(typestore().serialize_cdr(_types()['std_msgs/msg/String'](data=text),
                                            STRING))
+
+
+class _TfLayout:
+    """Where the stamps and the numbers of a robot's ``TFMessage`` lie in its CDR.
+
+    Attributes:
+        template: The message serialized with zero stamps and identity transforms.
+        frames: The body frames whose placements the transforms need.
+        parents: Per transform, the index in ``frames`` of its parent (the root's: itself).
+        children: Per transform, the index in ``frames`` of its child.
+        stamp_bytes: Byte positions of every transform's (sec, nanosec).
+        value_bytes: Byte positions of every transform's translation and rotation (7 f64).
+    """
+
+    def __init__(self, tf: RobotTf) -> None:
+        names = tf.model.frames
+        pairs = [(tf.root, tf.root), *tf.links]
+        self.frames = sorted({f for pair in pairs for f in pair})
+        where = {f: k for k, f in enumerate(self.frames)}
+        self.parents = np.array([where[p] for p, _ in pairs])
+        self.children = np.array([where[c] for _, c in pairs])
+        t = _types()
+        identity = pin.SE3.Identity()
+        transforms = [tf._transform(0, tf.world_frame, str(names[tf.root].name), identity)]
+        transforms += [tf._transform(0, str(names[p].name), str(names[c].name), identity)
+                       for p, c in tf.links]
+        message = t['tf2_msgs/msg/TFMessage'](transforms=transforms)
+        self.template = np.frombuffer(bytes(typestore().serialize_cdr(message, TF_MESSAGE)),
+                                      dtype=np.uint8)
+        # XCDR1: fields aligned to their size from the end of the 4-byte header.
+        stamps, values = [], []
+        pos = 8  # header, uint32 count
+        for transform in transforms:
+            stamps.append(pos)  # sec, nanosec (already 4-aligned)
+            pos += 8
+            for text in (transform.header.frame_id, transform.child_frame_id):
+                pos += -(pos - 4) % 4
+                pos += 4 + len(text.encode()) + 1
+            pos += -(pos - 4) % 8
+            values.append(pos)
+            pos += 56
+        if pos != len(self.template):
+            raise ValueError('TFMessage layout does not match its serialization')
+        self.stamp_bytes = (np.array(stamps)[:, None] + np.arange(8)).ravel()
+        self.value_bytes = (np.array(values)[:, None] + np.arange(56)).ravel()
+
+
+def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), as Eigen makes them.
+
+    Eigen's (and so ``pin.Quaternion(R)``'s) branch on the trace and the largest diagonal
+    element, operation for operation, so both give the same numbers.
+    """
+    r = rotations.reshape(-1, 3, 3)
+    out = np.empty((len(r), 4))
+    trace = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
+    positive = trace > 0.0
+    if positive.any():
+        m = r[positive]
+        t = np.sqrt(trace[positive] + 1.0)
+        w = 0.5 * t
+        t = 0.5 / t
+        out[positive, 0] = (m[:, 2, 1] - m[:, 1, 2]) * t
+        out[positive, 1] = (m[:, 0, 2] - m[:, 2, 0]) * t
+        out[positive, 2] = (m[:, 1, 0] - m[:, 0, 1]) * t
+        out[positive, 3] = w
+    for k in np.flatnonzero(~positive).tolist():
+        m = r[k]
+        i = 0
+        if m[1, 1] > m[0, 0]:
+            i = 1
+        if m[2, 2] > m[i, i]:
+            i = 2
+        j = (i + 1) % 3
+        h = (j + 1) % 3
+        t = float(np.sqrt(m[i, i] - m[j, j] - m[h, h] + 1.0))
+        out[k, i] = 0.5 * t
+        t = 0.5 / t
+        out[k, 3] = (m[h, j] - m[j, h]) * t
+        out[k, j] = (m[j, i] + m[i, j]) * t
+        out[k, h] = (m[h, i] + m[i, h]) * t
+    return out.reshape(*rotations.shape[:-2], 4)

@@ -1,9 +1,21 @@
-"""Write rosbag2 bags: one MCAP file with zstd-compressed chunks, and ``metadata.yaml``."""
+"""Write rosbag2 bags: one MCAP file with zstd-compressed chunks, and ``metadata.yaml``.
+
+The MCAP records are built here rather than one ``mcap`` library call per message (about
+17 µs each, most of ``analyze``'s output time): a topic column of messages becomes its
+chunk records and message-index entries in a few numpy operations. The layout is the
+``mcap`` library's (the same records, chunks and summary sections; see
+https://mcap.dev/spec), read back by it and by ``rosbags`` in the tests.
+"""
 
 from __future__ import annotations
 
+import struct
+import zlib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .decode import typestore
 
@@ -16,6 +28,17 @@ STREAM = {'history': 'keep_last', 'depth': 1000, 'reliability': 'reliable',
           'durability': 'volatile'}
 _INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 
+_MAGIC = b'\x89MCAP0\r\n'
+# Record opcodes (MCAP specification).
+_HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
+_CHUNK_INDEX, _ATTACHMENT_INDEX, _STATISTICS, _METADATA_INDEX = 8, 0x0A, 0x0B, 0x0D
+_SUMMARY_OFFSET, _DATA_END = 0x0E, 0x0F
+#: A Message record before its data: opcode, length, channel, sequence, log and publish time.
+_MESSAGE_PREFIX = np.dtype([('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'),
+                            ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')])
+_PREFIX = _MESSAGE_PREFIX.itemsize  # 31
+_SINGLE = struct.Struct('<BQHIQQ')
+
 
 def _qos_profile(profile: dict[str, Any]) -> dict[str, Any]:
     return {**profile, 'deadline': _INFINITE, 'lifespan': _INFINITE,
@@ -23,18 +46,123 @@ def _qos_profile(profile: dict[str, Any]) -> dict[str, Any]:
             'avoid_ros_namespace_conventions': False}
 
 
+def _string(text: str) -> bytes:
+    raw = text.encode()
+    return struct.pack('<I', len(raw)) + raw
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return struct.pack('<BQ', opcode, len(body)) + body
+
+
+def _id_map(pairs: dict[int, int]) -> bytes:
+    """A ``map<uint16, uint64>`` field."""
+    body = b''.join(struct.pack('<HQ', key, value) for key, value in pairs.items())
+    return struct.pack('<I', len(body)) + body
+
+
+def message_records(channel: int, log_times_ns: np.ndarray,
+                    data: np.ndarray | Sequence[bytes]) -> tuple[bytes, np.ndarray]:
+    """MCAP Message records of one channel, back to back, and where each starts.
+
+    Args:
+        channel: Channel id.
+        log_times_ns: (n,) log (= publish) times [ns].
+        data: The serialized messages: an (n, size) uint8 array (one layout), or bytes.
+
+    Returns:
+        ``(records, starts)``: the records' bytes and each record's offset in them.
+    """
+    times = np.asarray(log_times_ns, dtype=np.uint64)
+    n = len(times)
+    if isinstance(data, np.ndarray):
+        sizes = np.full(n, data.shape[1] if data.ndim == 2 else 0, dtype=np.int64)
+    else:
+        sizes = np.fromiter(map(len, data), dtype=np.int64, count=n)
+    prefix = np.empty(n, dtype=_MESSAGE_PREFIX)
+    prefix['opcode'] = _MESSAGE
+    prefix['length'] = sizes + (_PREFIX - 9)
+    prefix['channel'] = channel
+    prefix['sequence'] = 0
+    prefix['log_time'] = times
+    prefix['publish_time'] = times
+    starts = np.zeros(n, dtype=np.int64)
+    np.cumsum(sizes[:-1] + _PREFIX, out=starts[1:])
+    if isinstance(data, np.ndarray):
+        out = np.empty((n, _PREFIX + data.shape[1]), dtype=np.uint8)
+        out[:, :_PREFIX] = prefix.view(np.uint8).reshape(n, _PREFIX)
+        out[:, _PREFIX:] = data
+        return out.tobytes(), starts
+    heads = prefix.tobytes()
+    parts: list[bytes] = [b''] * (2 * n)
+    parts[0::2] = [heads[k:k + _PREFIX] for k in range(0, n * _PREFIX, _PREFIX)]
+    parts[1::2] = data
+    return b''.join(parts), starts
+
+
+class _Chunk:
+    """The records of the chunk being filled and each channel's message-index entries."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+        self.messages = 0
+        self.start = 0
+        self.end = 0
+        self.index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self.singles: dict[int, tuple[list[int], list[int]]] = {}
+
+    def add(self, records: bytes) -> None:
+        self.parts.append(records)
+        self.size += len(records)
+
+    def _times(self, first: int, last: int, count: int) -> None:
+        self.start = first if not self.messages else min(self.start, first)
+        self.end = max(self.end, last)
+        self.messages += count
+
+    def add_messages(self, channel: int, times: np.ndarray, records: bytes,
+                     starts: np.ndarray) -> None:
+        self._times(int(times.min()), int(times.max()), len(times))
+        self.index.setdefault(channel, []).append((times, starts + self.size))
+        self.add(records)
+
+    def add_message(self, channel: int, time: int, record: bytes) -> None:
+        self._times(time, time, 1)
+        times, offsets = self.singles.setdefault(channel, ([], []))
+        times.append(time)
+        offsets.append(self.size)
+        self.add(record)
+
+    def message_index(self, channel: int) -> np.ndarray:
+        """(n, 2) log times and record offsets of a channel's messages, in record order."""
+        entries = self.index.get(channel, [])
+        times = [t for t, _ in entries]
+        offsets = [s for _, s in entries]
+        single = self.singles.get(channel)
+        if single is not None:
+            times.append(np.array(single[0], dtype=np.uint64))
+            offsets.append(np.array(single[1], dtype=np.int64))
+        pairs = np.empty((sum(map(len, times)), 2), dtype='<u8')
+        pairs[:, 0] = np.concatenate(times)
+        pairs[:, 1] = np.concatenate(offsets)
+        if single is not None and entries:
+            pairs = pairs[np.argsort(pairs[:, 1], kind='stable')]
+        return pairs
+
+
 class McapWriter:
     """Write a rosbag2 bag: one MCAP file with zstd-compressed chunks, and metadata.
 
-    The bag opens in Foxglove, ``ros2 bag`` and ``rosbags``. The ``mcap`` library directly
-    (about three times faster per message than a ``rosbags`` bag writer): ``ros2msg``
-    schemas generated by ``rosbags``, ``cdr`` messages, chunk compression (not rosbag2's
-    file compression, which Foxglove cannot open). ``metadata.yaml`` goes beside the file,
-    with each topic's offered QoS (latched topics: transient local).
+    The bag opens in Foxglove, ``ros2 bag`` and ``rosbags``: ``ros2msg`` schemas generated
+    by ``rosbags``, ``cdr`` messages, chunk compression (not rosbag2's file compression,
+    which Foxglove cannot open), message and chunk indexes, statistics and the summary the
+    ``mcap`` library writes. ``metadata.yaml`` goes beside the file, with each topic's
+    offered QoS (latched topics: transient local).
 
     Args:
         path: Output ``.mcap`` file; its folder becomes the bag.
-        chunk_size: Bytes of messages per compressed chunk.
+        chunk_size: Bytes of records after which a chunk is compressed and written.
         latched: Topics recorded as latched (transient local).
         metadata: Write ``metadata.yaml`` (false: a lone MCAP file, as Foxglove reads).
     """
@@ -47,22 +175,26 @@ class McapWriter:
         self.chunk_size = chunk_size
         self.latched = latched
         self._stream: Any = None
-        self._writer: Any = None
+        self._compress: Any = None
+        self._chunk = _Chunk()
         self._channels: dict[str, int] = {}
+        self._channel_records: list[bytes] = []
         self._schemas: dict[str, int] = {}
+        self._schema_records: list[bytes] = []
         self._types: dict[str, str] = {}
         self._counts: dict[str, int] = {}
+        self._channel_counts: dict[int, int] = {}
+        self._chunk_indexes: list[bytes] = []
         self._first: int | None = None
         self._last = 0
 
     def __enter__(self) -> McapWriter:
-        from mcap.writer import CompressionType
-        from mcap.writer import Writer as _Writer
+        import zstandard
 
+        self._compress = zstandard.ZstdCompressor().compress
         self._stream = self.path.open('wb')
-        self._writer = _Writer(self._stream, chunk_size=self.chunk_size,
-                               compression=CompressionType.ZSTD)
-        self._writer.start(profile='ros2', library='stability_monitor')
+        self._stream.write(_MAGIC + _record(_HEADER, _string('ros2')
+                                            + _string('stability_monitor')))
         return self
 
     def channel(self, topic: str, msgtype: str) -> int:
@@ -72,46 +204,130 @@ class McapWriter:
             schema = self._schemas.get(msgtype)
             if schema is None:
                 text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
-                schema = self._writer.register_schema(msgtype, 'ros2msg', text.encode())
-                self._schemas[msgtype] = schema
+                schema = self._schemas[msgtype] = len(self._schemas) + 1
+                raw = text.encode()
+                record = _record(_SCHEMA, struct.pack('<H', schema) + _string(msgtype)
+                                 + _string('ros2msg') + struct.pack('<I', len(raw)) + raw)
+                self._schema_records.append(record)
+                self._chunk.add(record)
             import yaml
 
             # rosbag2 keeps the offered QoS in the channel too (rosbags matches the two).
             qos = yaml.safe_dump(self._profiles(topic), sort_keys=False)
-            channel = self._writer.register_channel(topic, 'cdr', schema,
-                                                    {'offered_qos_profiles': qos})
-            self._channels[topic] = channel
+            channel = self._channels[topic] = len(self._channels) + 1
+            meta = _string('offered_qos_profiles') + _string(qos)
+            record = _record(_CHANNEL, struct.pack('<HH', channel, schema) + _string(topic)
+                             + _string('cdr') + struct.pack('<I', len(meta)) + meta)
+            self._channel_records.append(record)
+            self._chunk.add(record)
             self._types[topic] = msgtype
             self._counts[topic] = 0
+            self._channel_counts[channel] = 0
         return channel
-
-    def _times(self, first: int, last: int, count: int, topic: str) -> None:
-        self._first = first if self._first is None else min(self._first, first)
-        self._last = max(self._last, last)
-        self._counts[topic] += count
 
     def write(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
         """Write one serialized message."""
-        self._writer.add_message(self.channel(topic, msgtype), log_time_ns, data, log_time_ns)
-        self._times(log_time_ns, log_time_ns, 1, topic)
-
-    def write_many(self, topic: str, msgtype: str, log_times_ns: list[int],
-                   data: list[bytes]) -> None:
-        """Write serialized messages of one topic."""
         channel = self.channel(topic, msgtype)
-        add = self._writer.add_message
-        for log_time, message in zip(log_times_ns, data, strict=True):
-            add(channel, log_time, message, log_time)
-        if log_times_ns:
-            self._times(min(log_times_ns), max(log_times_ns), len(log_times_ns), topic)
+        self._chunk.add_message(channel, log_time_ns, _SINGLE.pack(
+            _MESSAGE, _PREFIX - 9 + len(data), channel, 0, log_time_ns, log_time_ns) + data)
+        self._count(topic, channel, log_time_ns, log_time_ns, 1)
+
+    def write_many(self, topic: str, msgtype: str, log_times_ns: Sequence[int] | np.ndarray,
+                   data: np.ndarray | Sequence[bytes]) -> None:
+        """Write serialized messages of one topic, in order.
+
+        Args:
+            topic: The topic.
+            msgtype: Its message type.
+            log_times_ns: (n,) log times [ns].
+            data: (n, size) uint8 messages of one layout, or a sequence of bytes.
+        """
+        times = np.asarray(log_times_ns, dtype=np.uint64)
+        if len(times) != len(data):
+            raise ValueError(f'{len(times)} log times for {len(data)} messages')
+        channel = self.channel(topic, msgtype)  # registered even without messages
+        if not len(times):
+            return
+        records, starts = message_records(channel, times, data)
+        self._chunk.add_messages(channel, times, records, starts)
+        self._count(topic, channel, int(times.min()), int(times.max()), len(times))
+
+    def _count(self, topic: str, channel: int, first: int, last: int, count: int) -> None:
+        self._first = first if self._first is None else min(self._first, first)
+        self._last = max(self._last, last)
+        self._counts[topic] += count
+        self._channel_counts[channel] += count
+        if self._chunk.size > self.chunk_size:
+            self._write_chunk()
+
+    def _write_chunk(self) -> None:
+        """Compress the chunk being filled, write it and its message indexes."""
+        chunk, self._chunk = self._chunk, _Chunk()
+        if not chunk.messages:
+            return
+        data = b''.join(chunk.parts)
+        compressed = self._compress(data)
+        stream = self._stream
+        offset = stream.tell()
+        head = (struct.pack('<QQQI', chunk.start, chunk.end, len(data), zlib.crc32(data))
+                + _string('zstd') + struct.pack('<Q', len(compressed)))
+        stream.write(struct.pack('<BQ', _CHUNK, len(head) + len(compressed)) + head)
+        stream.write(compressed)
+        length = stream.tell() - offset
+        index_start = stream.tell()
+        offsets: dict[int, int] = {}
+        indexes = []
+        position = index_start
+        for channel in sorted({*chunk.index, *chunk.singles}):
+            pairs = chunk.message_index(channel)
+            body = struct.pack('<HI', channel, pairs.nbytes) + pairs.tobytes()
+            offsets[channel] = position
+            indexes.append(_record(_MESSAGE_INDEX, body))
+            position += len(indexes[-1])
+        stream.write(b''.join(indexes))
+        self._chunk_indexes.append(_record(_CHUNK_INDEX, struct.pack(
+            '<QQQQ', chunk.start, chunk.end, offset, length) + _id_map(offsets)
+            + struct.pack('<Q', position - index_start) + _string('zstd')
+            + struct.pack('<QQ', len(compressed), len(data))))
 
     def __exit__(self, *exc: object) -> None:
-        if self._writer is not None:
-            self._writer.finish()
-        if self._stream is not None:
+        if self._stream is None:
+            return
+        try:
+            self._finish()
+        finally:
             self._stream.close()
-        if self._writer is not None and self.metadata:
+        if self.metadata:
             self._write_metadata()
+
+    def _finish(self) -> None:
+        """The last chunk, the data end, the summary (as the ``mcap`` library writes it)."""
+        self._write_chunk()
+        stream = self._stream
+        stream.write(_record(_DATA_END, struct.pack('<I', 0)))
+        summary_start = stream.tell()
+        messages = sum(self._channel_counts.values())
+        statistics = _record(_STATISTICS, struct.pack(
+            '<QHIIIIQQ', messages, len(self._schemas), len(self._channels), 0, 0,
+            len(self._chunk_indexes), self._first or 0, self._last)
+            + _id_map({c: n for c, n in self._channel_counts.items() if n}))
+        groups = [(_SCHEMA, b''.join(self._schema_records)),
+                  (_CHANNEL, b''.join(self._channel_records)),
+                  (_STATISTICS, statistics),
+                  (_CHUNK_INDEX, b''.join(self._chunk_indexes)),
+                  (_ATTACHMENT_INDEX, b''), (_METADATA_INDEX, b'')]
+        summary = b''
+        offsets = b''
+        for opcode, records in groups:
+            offsets += _record(_SUMMARY_OFFSET, struct.pack(
+                '<BQQ', opcode, summary_start + len(summary), len(records)))
+            summary += records
+        summary_offset_start = summary_start + len(summary)
+        summary += offsets
+        crc = zlib.crc32(struct.pack('<BQQQ', _FOOTER, 20, summary_start,
+                                     summary_offset_start), zlib.crc32(summary))
+        stream.write(summary + _record(_FOOTER, struct.pack(
+            '<QQI', summary_start, summary_offset_start, crc)) + _MAGIC)
 
     def _profiles(self, topic: str) -> list[dict[str, Any]]:
         return [_qos_profile(LATCHED if topic in self.latched else STREAM)]
