@@ -196,7 +196,7 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
 
 
 def warm_up() -> bool:
-    """Load the compiled criteria kernel now rather than at the first sample.
+    """Load the compiled kernels now rather than at the first sample.
 
     From numba's on-disk cache that takes about half a second; the first time (once per
     installation and source change) numba compiles it, about 15 s.
@@ -204,9 +204,20 @@ def warm_up() -> bool:
     Returns:
         Whether it had to be compiled (nothing usable in the cache).
     """
-    misses = sum(kernels.criteria_rows.stats.cache_misses.values())
+    compiled = (kernels.criteria_rows, kernels.contacts_row)
+
+    def misses() -> int:
+        return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
+
+    before = misses()
     batch = MeasuredBatch(1, 1, 1)
-    batch.failed(0)
+    kernels.contacts_row(0, np.zeros((2, 1, 3, 3)), np.zeros((2, 1, 3)), np.zeros((1, 6)),
+                         np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
+                         np.zeros((1, 2, 1)), np.ones(1, dtype=np.int64), batch.force,
+                         batch.torque, batch.origin, batch.contact_total, batch.plane_point,
+                         batch.plane_normal, batch.sole_xy, batch.sole_count,
+                         batch.single_sole)
+    batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))
-    return bool(sum(kernels.criteria_rows.stats.cache_misses.values()) > misses)
+    return bool(misses() > before)

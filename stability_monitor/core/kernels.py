@@ -501,3 +501,100 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
             row_flags |= CP_OUTSIDE
         flags[i] = row_flags
     return widest
+
+
+# ----------------------------------------------------------------------- measured row
+@njit(cache=True)
+def contacts_row(i: int, rotations_t: np.ndarray, translations: np.ndarray,
+                 wrenches: np.ndarray, has_wrench: np.ndarray, in_polygon: np.ndarray,
+                 soles: np.ndarray, sole_sizes: np.ndarray, force: np.ndarray,
+                 torque: np.ndarray, origin: np.ndarray, contact_total: np.ndarray,
+                 plane_point: np.ndarray, plane_normal: np.ndarray, sole_xy: np.ndarray,
+                 sole_count: np.ndarray, single_sole: np.ndarray) -> int:
+    """Row ``i`` of a measured batch: each contact's wrench and planes in the world, soles.
+
+    Per contact ``k`` with a wrench, from the placements of its wrench frame ``W`` and its
+    sole frame ``S`` in the world: the force ``R_W f`` and the moment ``R_W tau`` (about
+    the origin of ``W``) in world axes, the origin of ``W``, the sole plane's point (the
+    origin of ``S``) and normal (the z axis of ``S``); without one, all NaN. Then the sum
+    of every contact's force and moment about the world origin (``sum p_W x f + tau``),
+    and the vertices of the soles in the polygon (their x, y in the world, one sole after
+    the other; ``single_sole``: a single sole, upright, so its vertices are one ordered
+    polygon).
+
+    The arithmetic is numpy's, operation for operation (``np.dot`` on the same memory
+    layouts, sums in the same order), so the rows are those of the numpy measurement it
+    replaced, bit for bit (``test_monitor_kernels.py`` compares the two).
+
+    Args:
+        i: The row.
+        rotations_t: (2, C, 3, 3) per contact the transposed rotation (``R^T``, that is
+            Pinocchio's column-major ``R``) of ``W`` [0] and ``S`` [1] in the world.
+        translations: (2, C, 3) their origins in the world [m].
+        wrenches: (C, 6) force [N] and moment [N m] in ``W`` axes.
+        has_wrench: (C,) whether the contact has a usable wrench.
+        in_polygon: (C,) whether its sole counts in the support polygon.
+        soles: (C, 2, M) sole vertices in ``S`` (x row, y row; padded) [m].
+        sole_sizes: (C,) vertices of each sole.
+        force: The batch's (n, C, 3) world forces, written in row ``i`` [N].
+        torque: (n, C, 3) world moments about the wrench frames' origins [N m].
+        origin: (n, C, 3) wrench frame origins [m].
+        contact_total: (n, 6) summed force and moment about the world origin.
+        plane_point: (n, C, 3) sole frame origins [m].
+        plane_normal: (n, C, 3) sole normals.
+        sole_xy: (n, V, 2) the polygon's sole vertices [m].
+        sole_count: (n,) how many.
+        single_sole: (n,) one upright sole.
+
+    Returns:
+        The number of soles in the polygon.
+    """
+    c = wrenches.shape[0]
+    for k in range(c):
+        if not has_wrench[k]:
+            force[i, k] = _NAN
+            torque[i, k] = _NAN
+            origin[i, k] = _NAN
+            plane_point[i, k] = _NAN
+            plane_normal[i, k] = _NAN
+            continue
+        rotation = rotations_t[0, k].T
+        force[i, k] = np.dot(rotation, wrenches[k, :3])
+        torque[i, k] = np.dot(rotation, wrenches[k, 3:])
+        origin[i, k] = translations[0, k]
+        plane_point[i, k] = translations[1, k]
+        plane_normal[i, k] = rotations_t[1, k, 2]
+    # numpy's sums (of up to 7 terms): from 0.0, term after term.
+    f, o, t = force[i], origin[i], torque[i]
+    total = contact_total[i]
+    for j in range(3):
+        s = 0.0
+        for k in range(c):
+            s = s + f[k, j]
+        total[j] = s
+    for j in range(3):
+        a, b = (j + 1) % 3, (j + 2) % 3
+        moment = 0.0
+        s = 0.0
+        for k in range(c):
+            moment = moment + (o[k, a] * f[k, b] - o[k, b] * f[k, a])
+            s = s + t[k, j]
+        total[3 + j] = moment + s
+    count = 0
+    supporting = 0
+    upright = True
+    for k in range(c):
+        if not in_polygon[k]:
+            continue
+        m = sole_sizes[k]
+        xy = np.dot(np.ascontiguousarray(rotations_t[1, k, :2, :2]).T,
+                    np.ascontiguousarray(soles[k, :, :m])).T
+        for v in range(m):
+            sole_xy[i, count + v, 0] = xy[v, 0] + translations[1, k, 0]
+            sole_xy[i, count + v, 1] = xy[v, 1] + translations[1, k, 1]
+        upright = upright and rotations_t[1, k, 2, 2] > 0.0
+        count += m
+        supporting += 1
+    sole_count[i] = count
+    single_sole[i] = supporting == 1 and upright
+    return supporting

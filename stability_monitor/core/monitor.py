@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .base_state import OdometryBase, StanceFootBase, fixed_frame_motion
 from .criteria import Criteria, MeasuredBatch, compute_criteria, warm_up
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
@@ -103,6 +104,18 @@ class StabilityMonitor:
                                                for c in self.contacts])
         self.max_sole_vertices = sum(len(c.params.sole_vertices) for c in self.contacts
                                      if c.params.support)
+        # Scratch arrays of fill_row's kernel (kernels.contacts_row).
+        count = len(self.contacts)
+        self._rotations_t = np.zeros((2, count, 3, 3))
+        self._translations = np.zeros((2, count, 3))
+        self._wrench_values = np.zeros((count, 6))
+        self._has_wrench = np.zeros(count, dtype=bool)
+        self._in_polygon = np.zeros(count, dtype=bool)
+        self._sole_sizes = np.array([c.sole_in_frame.shape[1] for c in self.contacts],
+                                    dtype=np.int64)
+        self._soles = np.zeros((count, 2, max(self._sole_sizes.max(initial=0), 1)))
+        for k, measured in enumerate(self.contacts):
+            self._soles[k, :, :measured.sole_in_frame.shape[1]] = measured.sole_in_frame
         self._velocity_filter = Differentiator(params.acceleration_cutoff)
         self._acceleration_filter = Differentiator(params.acceleration_cutoff)
         self._contact_filter = MatchedLowPass(params.acceleration_cutoff)
@@ -386,47 +399,30 @@ class StabilityMonitor:
         else:
             batch.hg[i] = np.nan
             batch.com_velocity[i] = np.nan
-        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
-            if wrench is None:
-                batch.force[i, k] = np.nan
-                batch.torque[i, k] = np.nan
-                batch.origin[i, k] = np.nan
-                batch.plane_point[i, k] = np.nan
-                batch.plane_normal[i, k] = np.nan
-                continue
-            placement = pin.updateFramePlacement(model, data,
-                                                 contact.wrench_frames[wrench.frame])
-            rotation = placement.rotation
-            batch.force[i, k] = rotation @ wrench.force_in_frame
-            batch.torque[i, k] = rotation @ wrench.torque_in_frame
-            batch.origin[i, k] = placement.translation
-            sole = pin.updateFramePlacement(model, data, contact.frame_id)
-            batch.plane_point[i, k] = sole.translation
-            batch.plane_normal[i, k] = sole.rotation[:, 2]
-        f, o = batch.force[i], batch.origin[i]  # (C, 3); np.cross is slow on small arrays
-        total = batch.contact_total[i]
-        total[:3] = f.sum(axis=0)
-        total[3] = (o[:, 1] * f[:, 2] - o[:, 2] * f[:, 1]).sum()
-        total[4] = (o[:, 2] * f[:, 0] - o[:, 0] * f[:, 2]).sum()
-        total[5] = (o[:, 0] * f[:, 1] - o[:, 1] * f[:, 0]).sum()
-        total[3:] += batch.torque[i].sum(axis=0)
-        count = 0
-        supporting = 0
-        upright = True
-        for contact, is_active in zip(self.contacts, active, strict=True):
-            if not (is_active and contact.params.support) or flags & CONTACT_UNKNOWN:
-                continue
-            placement = pin.updateFramePlacement(model, data, contact.frame_id)
-            rotation = placement.rotation
-            sole = contact.sole_in_frame
-            m = sole.shape[1]
-            batch.sole_xy[i, count:count + m] = (
-                (rotation[:2, :2] @ sole).T + placement.translation[:2])
-            upright = upright and rotation[2, 2] > 0.0
-            count += m
-            supporting += 1
-        batch.sole_count[i] = count
-        batch.single_sole[i] = supporting == 1 and upright
+        # The frame placements into arrays; the arithmetic in the compiled kernel.
+        rotations_t, translations = self._rotations_t, self._translations
+        values, has_wrench, in_polygon = self._wrench_values, self._has_wrench, self._in_polygon
+        unknown = bool(flags & CONTACT_UNKNOWN)
+        for k, (contact, wrench, is_active) in enumerate(zip(self.contacts, wrenches, active,
+                                                             strict=True)):
+            has_wrench[k] = wrench is not None
+            in_polygon[k] = polygon = is_active and contact.params.support and not unknown
+            if wrench is not None:
+                placement = pin.updateFramePlacement(model, data,
+                                                     contact.wrench_frames[wrench.frame])
+                rotations_t[0, k] = placement.rotation.T
+                translations[0, k] = placement.translation
+                values[k, :3] = wrench.force_in_frame
+                values[k, 3:] = wrench.torque_in_frame
+            if wrench is not None or polygon:
+                sole = pin.updateFramePlacement(model, data, contact.frame_id)
+                rotations_t[1, k] = sole.rotation.T
+                translations[1, k] = sole.translation
+        supporting = kernels.contacts_row(
+            i, rotations_t, translations, values, has_wrench, in_polygon, self._soles,
+            self._sole_sizes, batch.force, batch.torque, batch.origin, batch.contact_total,
+            batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
+            batch.single_sole)
         if supporting == 1 and a is not None:
             stance = next(k for k, c in enumerate(self.contacts)
                           if active[k] and c.params.support)
