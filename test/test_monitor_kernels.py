@@ -102,3 +102,22 @@ def test_contacts_row_is_the_numpy_row_bit_for_bit(contacts: int) -> None:
                  'sole_xy', 'sole_count', 'single_sole'):
         x, y = getattr(expected, name), getattr(got, name)
         assert x.tobytes() == y.tobytes(), name  # bits: NaN where NaN, the sign of zeros
+
+
+def test_normal_forces_are_numpys_bit_for_bit() -> None:
+    rng = np.random.default_rng(9)
+    contacts = 3
+    rotations_t = np.zeros((2, contacts, 3, 3))
+    values = np.zeros((contacts, 6))
+    for _ in range(200):
+        placements = [(pin.SE3.Random(), pin.SE3.Random()) for _ in range(contacts)]
+        has = rng.random(contacts) < 0.8
+        expected = []
+        for k, (frame, sole) in enumerate(placements):
+            rotations_t[0, k] = frame.rotation.T
+            rotations_t[1, k] = sole.rotation.T
+            values[k] = rng.normal(size=6) * 100.0
+            expected.append(float((sole.rotation.T @ frame.rotation)[2] @ values[k, :3])
+                            if has[k] else np.nan)
+        got = kernels.normal_forces(rotations_t, values, has, np.zeros(contacts))
+        assert np.array(expected).tobytes() == got.tobytes()

@@ -204,7 +204,7 @@ def warm_up() -> bool:
     Returns:
         Whether it had to be compiled (nothing usable in the cache).
     """
-    compiled = (kernels.criteria_rows, kernels.contacts_row)
+    compiled = (kernels.criteria_rows, kernels.contacts_row, kernels.normal_forces)
 
     def misses() -> int:
         return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
@@ -217,6 +217,8 @@ def warm_up() -> bool:
                          batch.torque, batch.origin, batch.contact_total, batch.plane_point,
                          batch.plane_normal, batch.sole_xy, batch.sole_count,
                          batch.single_sole)
+    kernels.normal_forces(np.zeros((2, 1, 3, 3)), np.zeros((1, 6)), np.ones(1, dtype=np.bool_),
+                          np.zeros(1))
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))

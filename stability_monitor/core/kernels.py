@@ -505,6 +505,24 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
 
 # ----------------------------------------------------------------------- measured row
 @njit(cache=True)
+def normal_forces(rotations_t: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
+                  out: np.ndarray) -> np.ndarray:
+    """Each contact's normal force: its force along its sole frame's z axis [N].
+
+    ``(R_S^T R_W f)_z`` (numpy's products on the same layouts, so the same bits as
+    ``(R_S.T @ R_W)[2] @ f``); NaN without a wrench. Arguments as :func:`contacts_row`'s;
+    ``out`` (C,) receives the forces and is returned.
+    """
+    for k in range(len(out)):
+        if not has_wrench[k]:
+            out[k] = _NAN
+            continue
+        relative = np.dot(rotations_t[1, k], rotations_t[0, k].T)
+        out[k] = np.dot(relative[2], wrenches[k, :3])
+    return out
+
+
+@njit(cache=True)
 def contacts_row(i: int, rotations_t: np.ndarray, translations: np.ndarray,
                  wrenches: np.ndarray, has_wrench: np.ndarray, in_polygon: np.ndarray,
                  soles: np.ndarray, sole_sizes: np.ndarray, force: np.ndarray,

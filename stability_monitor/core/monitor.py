@@ -111,6 +111,7 @@ class StabilityMonitor:
         self._wrench_values = np.zeros((count, 6))
         self._has_wrench = np.zeros(count, dtype=bool)
         self._in_polygon = np.zeros(count, dtype=bool)
+        self._normal_force = np.zeros(count)
         self._sole_sizes = np.array([c.sole_in_frame.shape[1] for c in self.contacts],
                                     dtype=np.int64)
         self._soles = np.zeros((count, 2, max(self._sole_sizes.max(initial=0), 1)))
@@ -318,19 +319,18 @@ class StabilityMonitor:
         # Contact states from the normal force along each contact frame's z axis. The
         # relative rotation of wrench frame and contact frame does not depend on the base.
         pin.forwardKinematics(model, data, q)  # frames: only those needed, one by one
+        self._place_contacts(wrench_of)
+        normal = kernels.normal_forces(self._rotations_t, self._wrench_values,
+                                       self._has_wrench, self._normal_force).tolist()
         active: list[bool] = []
         normal_force: list[float] = []
-        for contact, wrench in zip(self.contacts, wrench_of, strict=True):
+        for contact, wrench, fn in zip(self.contacts, wrench_of, normal, strict=True):
             if wrench is None:  # missing, stale or invalid: the state is not known now
                 active.append(contact.detector.active)
                 normal_force.append(float('nan'))
                 if contact.params.support:
                     flags |= CONTACT_UNKNOWN
                 continue
-            relative = (pin.updateFramePlacement(model, data, contact.frame_id).rotation.T
-                        @ pin.updateFramePlacement(model, data,
-                                                   contact.wrench_frames[wrench.frame]).rotation)
-            fn = float(relative[2] @ wrench.force_in_frame)
             normal_force.append(fn)
             active.append(contact.detector.update(fn))
 
@@ -355,17 +355,41 @@ class StabilityMonitor:
         reported = [is_active and wrench is not None
                     for is_active, wrench in zip(active, wrench_of, strict=True)]
         self.fill_row(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
-                      stance_fixed=stance_mode, velocity_known=velocity_known)
+                      stance_fixed=stance_mode, velocity_known=velocity_known,
+                      placed=not stance_mode)  # the stance foot moved the base
         total = batch.contact_total[batch.size - 1]
         if np.isfinite(total).all():  # delayed like the accelerations
             total[:] = self._contact_filter.update(total, dt)
         else:
             self._contact_filter.reset()
 
+    def _place_contacts(self, wrenches: list[WrenchSample | None]) -> None:
+        """Each contact's wrench and its frames' placements into the kernels' arrays.
+
+        For a contact with a wrench: its wrench frame's and sole frame's rotation
+        (transposed) and origin in the world, from the kinematics in ``self.data``.
+        """
+        model, data = self.model, self.data
+        rotations_t, translations = self._rotations_t, self._translations
+        values, has_wrench = self._wrench_values, self._has_wrench
+        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
+            has_wrench[k] = wrench is not None
+            if wrench is None:
+                continue
+            placement = pin.updateFramePlacement(model, data,
+                                                 contact.wrench_frames[wrench.frame])
+            rotations_t[0, k] = placement.rotation.T
+            translations[0, k] = placement.translation
+            sole = pin.updateFramePlacement(model, data, contact.frame_id)
+            rotations_t[1, k] = sole.rotation.T
+            translations[1, k] = sole.translation
+            values[k, :3] = wrench.force_in_frame
+            values[k, 3:] = wrench.torque_in_frame
+
     def fill_row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
               a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
               flags: int, wrench_state: list[int], *, stance_fixed: bool = False,
-              velocity_known: bool = True) -> None:
+              velocity_known: bool = True, placed: bool = False) -> None:
         """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
 
         The measurement of a known state (``q``, ``v``, ``a``; wrench frames checked by
@@ -377,6 +401,8 @@ class StabilityMonitor:
         ``stance_fixed``: ``v`` and ``a`` already hold the active support sole at rest
         (``base.source: stance_foot``), so in single support they are the FRI's
         reconstruction and it is not computed a second time.
+
+        ``placed``: :meth:`_place_contacts` ran for these ``q`` and ``wrenches`` already.
         """
         model, data = self.model, self.data
         i = batch.size
@@ -400,26 +426,21 @@ class StabilityMonitor:
             batch.hg[i] = np.nan
             batch.com_velocity[i] = np.nan
         # The frame placements into arrays; the arithmetic in the compiled kernel.
+        if not placed:
+            self._place_contacts(wrenches)
         rotations_t, translations = self._rotations_t, self._translations
-        values, has_wrench, in_polygon = self._wrench_values, self._has_wrench, self._in_polygon
+        in_polygon = self._in_polygon
         unknown = bool(flags & CONTACT_UNKNOWN)
         for k, (contact, wrench, is_active) in enumerate(zip(self.contacts, wrenches, active,
                                                              strict=True)):
-            has_wrench[k] = wrench is not None
-            in_polygon[k] = polygon = is_active and contact.params.support and not unknown
-            if wrench is not None:
-                placement = pin.updateFramePlacement(model, data,
-                                                     contact.wrench_frames[wrench.frame])
-                rotations_t[0, k] = placement.rotation.T
-                translations[0, k] = placement.translation
-                values[k, :3] = wrench.force_in_frame
-                values[k, 3:] = wrench.torque_in_frame
-            if wrench is not None or polygon:
+            in_polygon[k] = is_active and contact.params.support and not unknown
+            if in_polygon[k] and wrench is None:  # (measure never asks for it)
                 sole = pin.updateFramePlacement(model, data, contact.frame_id)
                 rotations_t[1, k] = sole.rotation.T
                 translations[1, k] = sole.translation
         supporting = kernels.contacts_row(
-            i, rotations_t, translations, values, has_wrench, in_polygon, self._soles,
+            i, rotations_t, translations, self._wrench_values, self._has_wrench, in_polygon,
+            self._soles,
             self._sole_sizes, batch.force, batch.torque, batch.origin, batch.contact_total,
             batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
             batch.single_sole)
