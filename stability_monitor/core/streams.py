@@ -48,8 +48,15 @@ class Stream:
             last = None
         if last is None or stamp >= last:
             if last is not None and stamp > last:
-                self._diffs.append(stamp - last)
-                self._estimate()
+                diffs = self._diffs
+                diff = stamp - last
+                # The estimate depends on the set of differences only: unchanged when
+                # the one that leaves equals the one that comes (a steady publisher).
+                steady = (len(diffs) == diffs.maxlen and diffs[0] == diff
+                          and self.period is not None)
+                diffs.append(diff)
+                if not steady:
+                    self._estimate()
             history.append((stamp, message))
             self.last = stamp
             return
