@@ -148,6 +148,10 @@ def test_encoders_round_trip(stamp: int, frame: str, values: list[float], count:
         out = getattr(msg, field)
         assert [out.x, out.y, out.z] == values
     batch = encoder.many(np.array([stamp, stamp + 7]), np.array([values, values[::-1]]))
+    assert encoder.head(stamp) + encoder.body(values) == encoder.triple(stamp, np.array(values))
+    wrench = [*values, *values[::-1]]
+    assert encoder.head(stamp) + encoder.body(wrench) == encoder.many(
+        np.array([stamp]), np.array([wrench]))[0]
     assert batch == [encoder.triple(stamp, np.array(values)),
                      encoder.triple(stamp + 7, np.array(values[::-1]))]
     points = np.arange(3 * count, dtype=float).reshape(count, 3)

@@ -14,6 +14,8 @@ sequences are ``uint32`` count + elements.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +24,7 @@ from ..core.samples import JointStateSample, OdometrySample, WrenchSample
 _HEADER_LE = (b'\x00\x01\x00\x00', b'\x00\x01\x00\x01', b'\x00\x01\x00\x02', b'\x00\x01\x00\x03')
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
+_F64x3 = struct.Struct('<3d')
 _F64x6 = struct.Struct('<6d')
 _EMPTY = np.zeros(0)
 
@@ -178,6 +181,30 @@ class StampedEncoder:
         after_header = 4 + 8 + len(self._frame)
         self._pad8 = b'\x00' * (-(after_header - 4) % 8)
         self._pad4 = b'\x00' * (-(after_header - 4) % 4)
+        self._layouts: dict[tuple[str, int], np.dtype[Any]] = {}
+
+    def _layout(self, kind: str, count: int) -> np.dtype[Any]:
+        """The record layout of ``count`` float64 values (``f8``) or float32 points."""
+        layout = self._layouts.get((kind, count))
+        if layout is None:
+            fields: list[tuple[Any, ...]] = [
+                ('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+                ('frame', f'V{len(self._frame)}')]
+            if kind == 'f8':
+                fields += [('pad', f'V{len(self._pad8)}'), ('values', '<f8', (count,))]
+            else:
+                fields += [('pad', f'V{len(self._pad4)}'), ('count', '<u4'),
+                           ('points', '<f4', (count, 3))]
+            layout = self._layouts[kind, count] = np.dtype(fields)
+        return layout
+
+    def head(self, stamp_ns: int) -> bytes:
+        """What a :meth:`triple` or ``WrenchStamped`` message of ``stamp_ns`` starts with."""
+        return self._header(stamp_ns) + self._pad8
+
+    def body(self, values: Sequence[float]) -> bytes:
+        """What follows :meth:`head`: three (or six, a wrench) float64."""
+        return (_F64x3 if len(values) == 3 else _F64x6).pack(*values)
 
     def _header(self, stamp_ns: int) -> bytes:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -201,9 +228,7 @@ class StampedEncoder:
     def records(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
         """The messages of :meth:`many` as rows of an (n, size) uint8 array."""
         n = len(stamps_ns)
-        layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
-                           ('frame', f'V{len(self._frame)}'), ('pad', f'V{len(self._pad8)}'),
-                           ('values', '<f8', (values.shape[1],))])
+        layout = self._layout('f8', values.shape[1])
         records = np.zeros(n, dtype=layout)
         records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
         sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
@@ -232,10 +257,7 @@ class StampedEncoder:
         sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
         for count in np.unique(counts).tolist():
             rows = np.flatnonzero(counts == count)
-            layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
-                               ('frame', f'V{len(self._frame)}'),
-                               ('pad', f'V{len(self._pad4)}'), ('count', '<u4'),
-                               ('points', '<f4', (count, 3))])
+            layout = self._layout('f4', count)
             records = np.zeros(len(rows), dtype=layout)
             records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
             records['sec'] = sec[rows]

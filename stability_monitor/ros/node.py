@@ -318,13 +318,14 @@ class StabilityMonitorNode(Node):
     # ------------------------------------------------------------------ outputs
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
         stamps = criteria.stamp_ns[rows]
+        encoder = self._encoder
+        heads = [encoder.head(stamp) for stamp in stamps.tolist()]  # once per row
         for stream, publisher in self._outputs:
             values = stream_values(criteria, stream)[rows]
-            defined = np.isfinite(values).all(axis=1)
-            if not defined.any():
-                continue
-            for data in self._encoder.many(stamps[defined], values[defined]):
-                publisher.publish(data)
+            defined = np.isfinite(values).all(axis=1).tolist()
+            for head, row, ok in zip(heads, values.tolist(), defined, strict=True):
+                if ok:
+                    publisher.publish(head + encoder.body(row))
         for row, stamp in zip(rows, stamps.tolist(), strict=True):
             points = polygon_points(criteria, row)
             if points is not None:
