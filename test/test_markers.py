@@ -15,6 +15,7 @@ from stability_monitor.io.scene import (
     RobotTf,
     markers,
     quaternions_xyzw,
+    serialize_markers,
 )
 from stability_monitor.quantities import POINTS
 
@@ -123,3 +124,29 @@ def test_quaternions_are_eigens() -> None:
     expected = np.array([pin.Quaternion(r).coeffs() for r in rotations])
     assert np.abs(got - expected).max() < 1e-15
     assert {int(np.argmax(np.diag(r))) for r in rotations if np.trace(r) <= 0} == {0, 1, 2}
+
+
+def test_markers_are_the_generic_serialization(monitor: StabilityMonitor) -> None:
+    """The templated MarkerArray, byte for byte, for any points defined and polygon size."""
+    rng = np.random.default_rng(5)
+    batch = monitor.new_batch(1)
+    batch.failed(1_700_000_000_123_456_789)
+    criteria = monitor.finish(batch)
+    for trial in range(30):
+        criteria.stamp_ns[0] = 1_700_000_000_000_000_000 + trial * 50_000_123
+        criteria.ground_z[0] = rng.normal()
+        for point in POINTS:
+            getattr(criteria, point.source)[0] = (rng.normal(size=2) if rng.random() < 0.6
+                                                  else np.nan)
+        count = int(rng.integers(0, 9))
+        polygon = (None if count == 0 else
+                   np.column_stack([rng.normal(size=(count, 2)), np.full(count, 0.1)]))
+        spheres = []
+        for point in POINTS:
+            xy = getattr(criteria, point.source)[0]
+            spheres.append((ADD, (float(xy[0]), float(xy[1]), float(criteria.ground_z[0])))
+                           if np.isfinite(xy).all() else (DELETE, (0.0, 0.0, 0.0)))
+        vertices = [] if polygon is None else [*polygon.tolist(), polygon[0].tolist()]
+        expected = serialize_markers(int(criteria.stamp_ns[0]), 'odom', spheres,
+                                     DELETE if polygon is None else ADD, vertices)
+        assert markers(criteria, 0, polygon, 'odom') == expected

@@ -6,6 +6,8 @@ publishes the bytes) and ``analyze`` (which writes them into its bag) share them
 
 from __future__ import annotations
 
+import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -68,27 +70,110 @@ def markers(criteria: Criteria, row: int, polygon: np.ndarray | None,
     """Row ``row`` as a serialized MarkerArray: a sphere per ground point, the polygon.
 
     A point undefined at the instant is a DELETE of its sphere; the polygon a closed
-    line strip on the support plane.
+    line strip on the support plane. The message is a template of its layout (one per
+    polygon size) with the numbers written in: the bytes of :func:`serialize_markers`.
     """
-    t = _types()
     stamp = int(criteria.stamp_ns[row])
     height = float(criteria.ground_z[row])
-    out = []
-    for k, point in enumerate(POINTS):
-        xy = getattr(criteria, point.source)[row]
-        defined = bool(np.isfinite(xy).all())
-        position = (float(xy[0]), float(xy[1]), height) if defined else (0.0, 0.0, 0.0)
-        out.append(_marker(stamp, world_frame, 'stability_points', k, _SPHERE,
-                           _ADD if defined else _DELETE, position, 0.03,
-                           _rgb(point.colour), []))
-    vertices = [] if polygon is None else [
-        t['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2]))
-        for p in [*polygon, polygon[0]]]
-    out.append(_marker(stamp, world_frame, 'support_polygon', 0, _LINE_STRIP,
-                       _DELETE if polygon is None else _ADD, (0.0, 0.0, 0.0), 0.005,
-                       (0.2, 0.2, 0.2), vertices))
+    spheres = []
+    for point in POINTS:
+        x, y = getattr(criteria, point.source)[row].tolist()
+        if math.isfinite(x) and math.isfinite(y):
+            spheres.append((_ADD, (x, y, height)))
+        else:
+            spheres.append((_DELETE, (0.0, 0.0, 0.0)))
+    vertices = [] if polygon is None else [*polygon.tolist(), polygon[0].tolist()]
+    key = (world_frame, len(vertices))
+    template = _TEMPLATES.get(key)
+    if template is None:
+        if len(_TEMPLATES) > 64:
+            _TEMPLATES.clear()
+        template = _TEMPLATES[key] = _MarkerTemplate(world_frame, len(vertices))
+    return template.fill(stamp, spheres, _DELETE if polygon is None else _ADD, vertices)
+
+
+def serialize_markers(stamp_ns: int, world_frame: str,
+                      spheres: list[tuple[int, tuple[float, float, float]]],
+                      polygon_action: int, vertices: list[list[float]]) -> bytes:
+    """A MarkerArray through ``rosbags``: spheres ``(action, position)``, the polygon line.
+
+    The reference of :func:`markers` (which fills a template of this serialization).
+    """
+    t = _types()
+    out = [_marker(stamp_ns, world_frame, 'stability_points', k, _SPHERE, action, position,
+                   0.03, _rgb(point.colour), [])
+           for k, (point, (action, position)) in enumerate(zip(POINTS, spheres,
+                                                                strict=True))]
+    points = [t['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2]))
+              for p in vertices]
+    out.append(_marker(stamp_ns, world_frame, 'support_polygon', 0, _LINE_STRIP,
+                       polygon_action, (0.0, 0.0, 0.0), 0.005, (0.2, 0.2, 0.2), points))
     message = t['visualization_msgs/msg/MarkerArray'](markers=out)
     return bytes(typestore().serialize_cdr(message, MARKER_ARRAY))
+
+
+class _MarkerTemplate:
+    """A MarkerArray of one polygon size, and where its variable numbers lie.
+
+    Found by serializing it once with distinct sentinel values (each must occur exactly
+    once in the bytes) in place of the stamps, actions, positions and vertices.
+    """
+
+    def __init__(self, world_frame: str, vertices: int) -> None:
+        sec, nanosec = 0x5EC0_0DE5, 0x3A5E_C0DE
+        count = len(POINTS)
+        spheres = [(0x0A_C710 + k, (1e15 + 3 * k, 1e15 + 3 * k + 1, 1e15 + 3 * k + 2))
+                   for k in range(count)]
+        polygon_action = 0x0A_C710 + count
+        points = [[2e15 + 3 * j + a for a in range(3)] for j in range(vertices)]
+        self.data = serialize_markers(sec * 1_000_000_000 + nanosec, world_frame, spheres,
+                                      polygon_action, points)
+
+        def find(raw: bytes, times: int = 1) -> list[int]:
+            found = []
+            start = self.data.find(raw)
+            while start >= 0:
+                found.append(start)
+                start = self.data.find(raw, start + 1)
+            if len(found) != times:
+                raise ValueError('MarkerArray template: a sentinel is not unique')
+            return found
+
+        self.stamps = find(_STAMP.pack(sec, nanosec), count + 1)
+        self.actions = [find(_I32.pack(action))[0]
+                        for action in [*(a for a, _ in spheres), polygon_action]]
+        self.positions = [find(_F64.pack(p[0]))[0] for _, p in spheres]
+        self.vertices = find(_F64.pack(points[0][0]))[0] if vertices else 0
+        for k, (_, p) in enumerate(spheres):  # x, y, z of a position follow each other
+            if find(_F64x3.pack(*p)) != [self.positions[k]]:
+                raise ValueError('MarkerArray template: positions not contiguous')
+        if vertices and find(np.array(points).tobytes()) != [self.vertices]:
+            raise ValueError('MarkerArray template: vertices not contiguous')
+        self.size = vertices
+
+    def fill(self, stamp_ns: int, spheres: list[tuple[int, tuple[float, float, float]]],
+             polygon_action: int, vertices: list[list[float]]) -> bytes:
+        """The message with these values (as :func:`serialize_markers` would make it)."""
+        out = bytearray(self.data)
+        stamp = _STAMP.pack(*divmod(stamp_ns, 1_000_000_000))
+        for offset in self.stamps:
+            out[offset:offset + 8] = stamp
+        for offset, (action, _) in zip(self.actions, spheres, strict=False):
+            _I32.pack_into(out, offset, action)
+        _I32.pack_into(out, self.actions[-1], polygon_action)
+        for offset, (_, position) in zip(self.positions, spheres, strict=True):
+            _F64x3.pack_into(out, offset, *position)
+        if self.size:
+            out[self.vertices:self.vertices + 24 * self.size] = np.asarray(
+                vertices, dtype='<f8').tobytes()
+        return bytes(out)
+
+
+_TEMPLATES: dict[tuple[str, int], _MarkerTemplate] = {}
+_STAMP = struct.Struct('<iI')
+_I32 = struct.Struct('<i')
+_F64 = struct.Struct('<d')
+_F64x3 = struct.Struct('<3d')
 
 
 class RobotTf:
