@@ -10,12 +10,13 @@ is ``com`` here).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .core.criteria import Criteria
+from .core.criteria import GROUND_POINTS, Criteria
 from .quantities import (
     GROUND,
     MARGIN,
@@ -31,7 +32,7 @@ from .quantities import (
 )
 
 __all__ = ['POINT', 'POLYGON', 'POLYGON_TOPIC', 'VECTOR', 'WRENCH', 'Stream',
-           'polygon_points', 'stream_values', 'streams']
+           'polygon_points', 'row_values', 'stream_values', 'streams']
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,31 @@ def stream_values(criteria: Criteria, stream: Stream) -> np.ndarray:
         z = np.asarray(getattr(criteria, quantity.z_attribute))
         return np.column_stack([data, z[:, stream.contact] if stream.contact >= 0 else z])
     return data
+
+
+def row_values(criteria: Criteria, row: int, streams: Sequence[Stream]
+               ) -> list[list[float] | None]:
+    """Each stream's values at one row, as floats: :func:`stream_values` of that row.
+
+    None where the stream is undefined (a value is NaN). For the node, which publishes
+    row by row: a few indexing operations per topic instead of whole-column arrays.
+    """
+    out: list[list[float] | None] = []
+    for stream in streams:
+        quantity = stream.quantity
+        k = stream.contact
+        if quantity.kind == MARGIN:
+            point = GROUND_POINTS.index(quantity.source)
+            vx, vy = criteria.margin_vectors[row, point].tolist()
+            row_data = [vx, vy, float(criteria.margins[row, point])]
+        else:
+            data = np.asarray(getattr(criteria, quantity.source))[row]
+            row_data = (data if k < 0 else data[k]).reshape(-1).tolist()
+            if quantity.kind == GROUND:
+                z = np.asarray(getattr(criteria, quantity.z_attribute))[row]
+                row_data.append(float(z if k < 0 else z[k]))
+        out.append(row_data if all(map(math.isfinite, row_data)) else None)
+    return out
 
 
 def polygon_points(criteria: Criteria, i: int) -> np.ndarray | None:

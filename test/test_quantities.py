@@ -8,7 +8,7 @@ import numpy as np
 from stability_monitor.core import StabilityMonitor
 from stability_monitor.core.criteria import Criteria
 from stability_monitor.io.table import ResultTable, csv_columns
-from stability_monitor.outputs import stream_values, streams
+from stability_monitor.outputs import row_values, stream_values, streams
 from stability_monitor.quantities import GROUND, POINT, QUANTITIES, VECTOR, WRENCH, Quantity
 
 #: SPEC.md "Offline analysis": the columns every CSV has, in this order.
@@ -84,3 +84,30 @@ def test_a_new_output_is_one_entry(monitor: StabilityMonitor) -> None:
     assert np.array_equal(table.column('mup_y'), criteria.zram_model[:, 1])
     assert np.array_equal(table.column('cp_margin'), criteria.margins[:, 5])
     assert np.array_equal(table.column('level'), criteria.level)
+
+
+def test_row_values_are_stream_values_row_by_row(monitor: StabilityMonitor) -> None:
+    """The node's per-row values equal the column values analyze writes, NaN as None."""
+    rng = np.random.default_rng(2)
+    batch = monitor.new_batch(3)
+    for _ in range(3):
+        batch.failed(1)
+    criteria = monitor.finish(batch)
+    for name in criteria.__dataclass_fields__:
+        array = getattr(criteria, name)
+        if array.dtype == float:
+            array[...] = rng.normal(size=array.shape)
+    criteria.cop[1, 0] = np.nan
+    criteria.margins[2, 1] = np.nan
+    criteria.cop_per_contact_z[0, 1] = np.nan
+    published = streams(monitor.contact_names)
+    columns = [stream_values(criteria, s) for s in published]
+    undefined = 0
+    for row in range(3):
+        for values, column in zip(row_values(criteria, row, published), columns, strict=True):
+            if np.isfinite(column[row]).all():
+                assert values == column[row].tolist()
+            else:
+                assert values is None
+                undefined += 1
+    assert undefined >= 3

@@ -10,6 +10,7 @@ bytes.
 from __future__ import annotations
 
 import array
+import gc
 import math
 import sys
 import time
@@ -18,7 +19,6 @@ from copy import copy
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import (
@@ -67,7 +67,7 @@ from ..outputs import (
     VECTOR,
     WRENCH,
     polygon_points,
-    stream_values,
+    row_values,
     streams,
 )
 from .qos import LATCHED_QOS, SENSOR_QOS, STREAM_QOS
@@ -196,6 +196,10 @@ class StabilityMonitorNode(Node):
                 'start after installing; numba caches it for the next starts)')
         self.session = InputSession(self.monitor, self._on_rows, report=self._problem,
                                     capacity=MAX_BATCH, backlog_grace=BACKLOG_GRACE)
+        # What start-up made (modules, the model, the kernels) lives as long as the node:
+        # out of the collector's sight, so that its full collections stay short.
+        gc.collect()
+        gc.freeze()
         if params.base.source == 'odometry':
             self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
                                      copy(SENSOR_QOS), raw=True,
@@ -319,13 +323,14 @@ class StabilityMonitorNode(Node):
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
         stamps = criteria.stamp_ns[rows]
         encoder = self._encoder
-        heads = [encoder.head(stamp) for stamp in stamps.tolist()]  # once per row
-        for stream, publisher in self._outputs:
-            values = stream_values(criteria, stream)[rows]
-            defined = np.isfinite(values).all(axis=1).tolist()
-            for head, row, ok in zip(heads, values.tolist(), defined, strict=True):
-                if ok:
-                    publisher.publish(head + encoder.body(row))
+        outputs = self._outputs
+        published = [stream for stream, _ in outputs]
+        for row, stamp in zip(rows, stamps.tolist(), strict=True):
+            head = encoder.head(stamp)
+            for values, (_, publisher) in zip(row_values(criteria, row, published), outputs,
+                                              strict=True):
+                if values is not None:
+                    publisher.publish(head + encoder.body(values))
         for row, stamp in zip(rows, stamps.tolist(), strict=True):
             points = polygon_points(criteria, row)
             if points is not None:
