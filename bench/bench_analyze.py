@@ -6,7 +6,10 @@ installed (synthetic smooth joint motion, static double-support wrenches). For e
 measures, in the same run:
 
 * baseline: ``AnyReader`` over every input message + ``deserialize_cdr`` of each;
-* ``analyze`` writing the CSV only, and with the output MCAP and the plot;
+* ``analyze`` writing the CSV only, and with the output MCAP and the plot (in this process,
+  start-up paid by the first run);
+* ``stability-monitor analyze`` as a user runs it (all outputs, a fresh process: imports,
+  model, kernel loading included), with its peak RSS;
 * where the time goes: read + fast decode, per-sample measurement (Pinocchio, filters),
   the compiled criteria kernel, CSV writing, output-bag writing.
 
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -159,18 +163,38 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     return out
 
 
+def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float]:
+    """Wall time [s] and peak RSS [MiB] of ``stability-monitor analyze`` in a fresh process."""
+    folder = Path(tempfile.mkdtemp())
+    command = [sys.executable, '-m', 'stability_monitor.cli', 'analyze', str(path),
+               '--params', str(params_file), '--out', str(folder / 'out')]
+    if urdf is not None:
+        command += ['--urdf', str(urdf)]
+    start = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(process.pid, 0)
+    seconds = time.perf_counter() - start
+    process.returncode = os.waitstatus_to_exitcode(status)
+    shutil.rmtree(folder)
+    if process.returncode:
+        raise RuntimeError(f'{" ".join(command)} exited with {process.returncode}')
+    return seconds, usage.ru_maxrss / 1024
+
+
 def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
     base_s, samples = baseline(path)
     params = load_params(params_file)
     timings = {}
-    for label, bag, plot in (('analyze, CSV only', False, False),
-                             ('analyze, CSV + MCAP + plot', True, True)):
+    for label, bag, plot in (('analyze(), CSV only', False, False),
+                             ('analyze(), CSV + MCAP + plot', True, True)):
         folder = Path(tempfile.mkdtemp())
         start = time.perf_counter()
         analyze(path, params, out_dir=folder, urdf=str(urdf) if urdf else None,
                 write_bag=bag, write_plot=plot)
         timings[label] = time.perf_counter() - start
         shutil.rmtree(folder)
+    cli_s, rss = cli(path, params_file, urdf)
+    timings['stability-monitor analyze (CLI, all outputs, start-up included)'] = cli_s
     print(f'\n## {name}: {samples} joint-state samples ({samples / 1000:.0f} s at 1 kHz)')
     print('| run | seconds | samples/s | ratio to baseline |\n|---|---|---|---|')
     print(f'| baseline: rosbags read + deserialize_cdr | {base_s:.2f} | '
@@ -178,6 +202,7 @@ def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
     for label, seconds in timings.items():
         print(f'| {label} | {seconds:.2f} | {samples / seconds:,.0f} | '
               f'{seconds / base_s:.2f} |')
+    print(f'\npeak RSS of the CLI run: {rss:.0f} MiB')
     print('\nwhere the time goes (stage by stage, µs per sample):')
     for stage, seconds in breakdown(path, params_file, urdf).items():
         print(f'  {stage:62s} {seconds / samples * 1e6:7.1f}')
