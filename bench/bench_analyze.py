@@ -163,22 +163,36 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     return out
 
 
+#: Runs the CLI and prints its peak RSS (VmHWM: of this process image only; a child's
+#: ru_maxrss would also count the parent's pages it was forked with).
+_CLI = """import sys
+from stability_monitor.cli import main
+try:
+    code = main(sys.argv[1:])
+finally:
+    status = open('/proc/self/status').read()
+    print('VmHWM', status.split('VmHWM:')[1].split()[0], file=sys.stderr)
+sys.exit(code)
+"""
+
+
 def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float]:
     """Wall time [s] and peak RSS [MiB] of ``stability-monitor analyze`` in a fresh process."""
     folder = Path(tempfile.mkdtemp())
-    command = [sys.executable, '-m', 'stability_monitor.cli', 'analyze', str(path),
-               '--params', str(params_file), '--out', str(folder / 'out')]
+    command = [sys.executable, '-c', _CLI, 'analyze', str(path), '--params', str(params_file),
+               '--out', str(folder / 'out')]
     if urdf is not None:
         command += ['--urdf', str(urdf)]
     start = time.perf_counter()
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL)
-    _, status, usage = os.wait4(process.pid, 0)
+    done = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                          text=True, check=False)
     seconds = time.perf_counter() - start
-    process.returncode = os.waitstatus_to_exitcode(status)
     shutil.rmtree(folder)
-    if process.returncode:
-        raise RuntimeError(f'{" ".join(command)} exited with {process.returncode}')
-    return seconds, usage.ru_maxrss / 1024
+    if done.returncode:
+        raise RuntimeError(f'{" ".join(command)} exited with {done.returncode}:\n'
+                           f'{done.stderr}')
+    peak_kib = int(done.stderr.rsplit('VmHWM', 1)[1].split()[0])
+    return seconds, peak_kib / 1024
 
 
 def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:

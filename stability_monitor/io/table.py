@@ -89,20 +89,29 @@ class ResultTable:
             self._active.append(active[i])
 
     def write_csv(self, path: Path) -> None:
-        """Write the table; undefined values are empty fields."""
+        """Write the table; undefined values are empty fields.
+
+        Block by block: the rows as Python floats (which ``%`` formats) take four times the
+        matrix's memory, so a whole long bag's at once would be the peak of ``analyze``.
+        """
         level = self.columns.index('level') - 2 if 'level' in self.columns else None
         numeric = ','.join(['%.9g'] * (len(self.columns) - 2))
+        values = self.values
         with path.open('w') as stream:
             stream.write(','.join(self.columns) + '\n')
-            lines = []
-            for stamp, active, row in zip(self._stamps, self._active, self.values.tolist(),
-                                          strict=True):
-                if level is not None:
-                    row[level] = int(row[level])
-                lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},{active},'
-                             + numeric % tuple(row))
-                if len(lines) == 4096:
-                    stream.write('\n'.join(lines).replace('nan', '') + '\n')
-                    lines.clear()
-            if lines:
+            for start in range(0, len(values), _BLOCK):
+                lines = []
+                stamps = self._stamps[start:start + _BLOCK]
+                active = self._active[start:start + _BLOCK]
+                for stamp, contacts, row in zip(stamps, active,
+                                                values[start:start + _BLOCK].tolist(),
+                                                strict=True):
+                    if level is not None:
+                        row[level] = int(row[level])
+                    lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},'
+                                 f'{contacts},' + numeric % tuple(row))
                 stream.write('\n'.join(lines).replace('nan', '') + '\n')
+
+
+#: Rows formatted at once by :meth:`ResultTable.write_csv`.
+_BLOCK = 4096
