@@ -60,13 +60,11 @@ def _kernel_row(batch: MeasuredBatch, i: int, placements: list[tuple[pin.SE3, pi
                 soles: list[np.ndarray]) -> int:
     """The same through the kernel, its inputs laid out as the monitor lays them."""
     c = len(placements)
-    rotations_t = np.zeros((2, c, 3, 3))
-    translations = np.zeros((2, c, 3))
+    homogeneous = np.zeros((2, c, 4, 4))
     values = np.zeros((c, 6))
     for k, (frame, sole) in enumerate(placements):
         for side, placement in enumerate((frame, sole)):
-            rotations_t[side, k] = placement.rotation.T
-            translations[side, k] = placement.translation
+            homogeneous[side, k] = placement.homogeneous
         if wrenches[k] is not None:
             values[k] = wrenches[k]
     sizes = np.array([s.shape[1] for s in soles], dtype=np.int64)
@@ -74,7 +72,7 @@ def _kernel_row(batch: MeasuredBatch, i: int, placements: list[tuple[pin.SE3, pi
     for k, sole in enumerate(soles):
         padded[k, :, :sole.shape[1]] = sole
     return kernels.contacts_row(
-        i, rotations_t, translations, values,
+        i, homogeneous, values,
         np.array([w is not None for w in wrenches]), np.array(in_polygon), padded, sizes,
         batch.force, batch.torque, batch.origin, batch.contact_total, batch.plane_point,
         batch.plane_normal, batch.sole_xy, batch.sole_count, batch.single_sole)
@@ -107,17 +105,17 @@ def test_contacts_row_is_the_numpy_row_bit_for_bit(contacts: int) -> None:
 def test_normal_forces_are_numpys_bit_for_bit() -> None:
     rng = np.random.default_rng(9)
     contacts = 3
-    rotations_t = np.zeros((2, contacts, 3, 3))
+    homogeneous = np.zeros((2, contacts, 4, 4))
     values = np.zeros((contacts, 6))
     for _ in range(200):
         placements = [(pin.SE3.Random(), pin.SE3.Random()) for _ in range(contacts)]
         has = rng.random(contacts) < 0.8
         expected = []
         for k, (frame, sole) in enumerate(placements):
-            rotations_t[0, k] = frame.rotation.T
-            rotations_t[1, k] = sole.rotation.T
+            homogeneous[0, k] = frame.homogeneous
+            homogeneous[1, k] = sole.homogeneous
             values[k] = rng.normal(size=6) * 100.0
             expected.append(float((sole.rotation.T @ frame.rotation)[2] @ values[k, :3])
                             if has[k] else np.nan)
-        got = kernels.normal_forces(rotations_t, values, has, np.zeros(contacts))
+        got = kernels.normal_forces(homogeneous, values, has, np.zeros(contacts))
         assert np.array(expected).tobytes() == got.tobytes()

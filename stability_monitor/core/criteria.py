@@ -211,13 +211,13 @@ def warm_up() -> bool:
 
     before = misses()
     batch = MeasuredBatch(1, 1, 1)
-    kernels.contacts_row(0, np.zeros((2, 1, 3, 3)), np.zeros((2, 1, 3)), np.zeros((1, 6)),
+    kernels.contacts_row(0, np.zeros((2, 1, 4, 4)), np.zeros((1, 6)),
                          np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
                          np.zeros((1, 2, 1)), np.ones(1, dtype=np.int64), batch.force,
                          batch.torque, batch.origin, batch.contact_total, batch.plane_point,
                          batch.plane_normal, batch.sole_xy, batch.sole_count,
                          batch.single_sole)
-    kernels.normal_forces(np.zeros((2, 1, 3, 3)), np.zeros((1, 6)), np.ones(1, dtype=np.bool_),
+    kernels.normal_forces(np.zeros((2, 1, 4, 4)), np.zeros((1, 6)), np.ones(1, dtype=np.bool_),
                           np.zeros(1))
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,

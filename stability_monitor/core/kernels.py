@@ -505,28 +505,29 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
 
 # ----------------------------------------------------------------------- measured row
 @njit(cache=True)
-def normal_forces(rotations_t: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
+def normal_forces(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
                   out: np.ndarray) -> np.ndarray:
     """Each contact's normal force: its force along its sole frame's z axis [N].
 
-    ``(R_S^T R_W f)_z`` (numpy's products on the same layouts, so the same bits as
-    ``(R_S.T @ R_W)[2] @ f``); NaN without a wrench. Arguments as :func:`contacts_row`'s;
-    ``out`` (C,) receives the forces and is returned.
+    ``(R_S^T R_W f)_z`` (numpy's products on Pinocchio's column-major rotations, so the
+    same bits as ``(R_S.T @ R_W)[2] @ f``); NaN without a wrench. Arguments as
+    :func:`contacts_row`'s; ``out`` (C,) receives the forces and is returned.
     """
     for k in range(len(out)):
         if not has_wrench[k]:
             out[k] = _NAN
             continue
-        relative = np.dot(rotations_t[1, k], rotations_t[0, k].T)
-        out[k] = np.dot(relative[2], wrenches[k, :3])
+        frame = np.asfortranarray(placements[0, k, :3, :3])
+        sole = np.asfortranarray(placements[1, k, :3, :3])
+        out[k] = np.dot(np.dot(sole.T, frame)[2], wrenches[k, :3])
     return out
 
 
 @njit(cache=True)
-def contacts_row(i: int, rotations_t: np.ndarray, translations: np.ndarray,
-                 wrenches: np.ndarray, has_wrench: np.ndarray, in_polygon: np.ndarray,
-                 soles: np.ndarray, sole_sizes: np.ndarray, force: np.ndarray,
-                 torque: np.ndarray, origin: np.ndarray, contact_total: np.ndarray,
+def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
+                 has_wrench: np.ndarray, in_polygon: np.ndarray, soles: np.ndarray,
+                 sole_sizes: np.ndarray, force: np.ndarray, torque: np.ndarray,
+                 origin: np.ndarray, contact_total: np.ndarray,
                  plane_point: np.ndarray, plane_normal: np.ndarray, sole_xy: np.ndarray,
                  sole_count: np.ndarray, single_sole: np.ndarray) -> int:
     """Row ``i`` of a measured batch: each contact's wrench and planes in the world, soles.
@@ -546,9 +547,9 @@ def contacts_row(i: int, rotations_t: np.ndarray, translations: np.ndarray,
 
     Args:
         i: The row.
-        rotations_t: (2, C, 3, 3) per contact the transposed rotation (``R^T``, that is
-            Pinocchio's column-major ``R``) of ``W`` [0] and ``S`` [1] in the world.
-        translations: (2, C, 3) their origins in the world [m].
+        placements: (2, C, 4, 4) per contact the homogeneous placement of ``W`` [0] and
+            ``S`` [1] in the world (rotations copied column-major, as Pinocchio holds
+            them, for numpy's products) [m].
         wrenches: (C, 6) force [N] and moment [N m] in ``W`` axes.
         has_wrench: (C,) whether the contact has a usable wrench.
         in_polygon: (C,) whether its sole counts in the support polygon.
@@ -576,12 +577,12 @@ def contacts_row(i: int, rotations_t: np.ndarray, translations: np.ndarray,
             plane_point[i, k] = _NAN
             plane_normal[i, k] = _NAN
             continue
-        rotation = rotations_t[0, k].T
+        rotation = np.asfortranarray(placements[0, k, :3, :3])
         force[i, k] = np.dot(rotation, wrenches[k, :3])
         torque[i, k] = np.dot(rotation, wrenches[k, 3:])
-        origin[i, k] = translations[0, k]
-        plane_point[i, k] = translations[1, k]
-        plane_normal[i, k] = rotations_t[1, k, 2]
+        origin[i, k] = placements[0, k, :3, 3]
+        plane_point[i, k] = placements[1, k, :3, 3]
+        plane_normal[i, k] = placements[1, k, :3, 2]
     # numpy's sums (of up to 7 terms): from 0.0, term after term.
     f, o, t = force[i], origin[i], torque[i]
     total = contact_total[i]
@@ -605,12 +606,12 @@ def contacts_row(i: int, rotations_t: np.ndarray, translations: np.ndarray,
         if not in_polygon[k]:
             continue
         m = sole_sizes[k]
-        xy = np.dot(np.ascontiguousarray(rotations_t[1, k, :2, :2]).T,
+        xy = np.dot(np.asfortranarray(placements[1, k, :2, :2]),
                     np.ascontiguousarray(soles[k, :, :m])).T
         for v in range(m):
-            sole_xy[i, count + v, 0] = xy[v, 0] + translations[1, k, 0]
-            sole_xy[i, count + v, 1] = xy[v, 1] + translations[1, k, 1]
-        upright = upright and rotations_t[1, k, 2, 2] > 0.0
+            sole_xy[i, count + v, 0] = xy[v, 0] + placements[1, k, 0, 3]
+            sole_xy[i, count + v, 1] = xy[v, 1] + placements[1, k, 1, 3]
+        upright = upright and placements[1, k, 2, 2] > 0.0
         count += m
         supporting += 1
     sole_count[i] = count

@@ -106,8 +106,7 @@ class StabilityMonitor:
                                      if c.params.support)
         # Scratch arrays of fill_row's kernel (kernels.contacts_row).
         count = len(self.contacts)
-        self._rotations_t = np.zeros((2, count, 3, 3))
-        self._translations = np.zeros((2, count, 3))
+        self._placements = np.zeros((2, count, 4, 4))  # wrench frame, sole frame
         self._wrench_values = np.zeros((count, 6))
         self._has_wrench = np.zeros(count, dtype=bool)
         self._in_polygon = np.zeros(count, dtype=bool)
@@ -320,7 +319,7 @@ class StabilityMonitor:
         # relative rotation of wrench frame and contact frame does not depend on the base.
         pin.forwardKinematics(model, data, q)  # frames: only those needed, one by one
         self._place_contacts(wrench_of)
-        normal = kernels.normal_forces(self._rotations_t, self._wrench_values,
+        normal = kernels.normal_forces(self._placements, self._wrench_values,
                                        self._has_wrench, self._normal_force).tolist()
         active: list[bool] = []
         normal_force: list[float] = []
@@ -366,23 +365,20 @@ class StabilityMonitor:
     def _place_contacts(self, wrenches: list[WrenchSample | None]) -> None:
         """Each contact's wrench and its frames' placements into the kernels' arrays.
 
-        For a contact with a wrench: its wrench frame's and sole frame's rotation
-        (transposed) and origin in the world, from the kinematics in ``self.data``.
+        For a contact with a wrench: its wrench frame's and sole frame's placements in the
+        world, from the kinematics in ``self.data``.
         """
         model, data = self.model, self.data
-        rotations_t, translations = self._rotations_t, self._translations
+        placements = self._placements
         values, has_wrench = self._wrench_values, self._has_wrench
         for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
             has_wrench[k] = wrench is not None
             if wrench is None:
                 continue
-            placement = pin.updateFramePlacement(model, data,
-                                                 contact.wrench_frames[wrench.frame])
-            rotations_t[0, k] = placement.rotation.T
-            translations[0, k] = placement.translation
-            sole = pin.updateFramePlacement(model, data, contact.frame_id)
-            rotations_t[1, k] = sole.rotation.T
-            translations[1, k] = sole.translation
+            placements[0, k] = pin.updateFramePlacement(
+                model, data, contact.wrench_frames[wrench.frame]).homogeneous
+            placements[1, k] = pin.updateFramePlacement(model, data,
+                                                        contact.frame_id).homogeneous
             values[k, :3] = wrench.force_in_frame
             values[k, 3:] = wrench.torque_in_frame
 
@@ -428,18 +424,16 @@ class StabilityMonitor:
         # The frame placements into arrays; the arithmetic in the compiled kernel.
         if not placed:
             self._place_contacts(wrenches)
-        rotations_t, translations = self._rotations_t, self._translations
         in_polygon = self._in_polygon
         unknown = bool(flags & CONTACT_UNKNOWN)
         for k, (contact, wrench, is_active) in enumerate(zip(self.contacts, wrenches, active,
                                                              strict=True)):
             in_polygon[k] = is_active and contact.params.support and not unknown
             if in_polygon[k] and wrench is None:  # (measure never asks for it)
-                sole = pin.updateFramePlacement(model, data, contact.frame_id)
-                rotations_t[1, k] = sole.rotation.T
-                translations[1, k] = sole.translation
+                self._placements[1, k] = pin.updateFramePlacement(
+                    model, data, contact.frame_id).homogeneous
         supporting = kernels.contacts_row(
-            i, rotations_t, translations, self._wrench_values, self._has_wrench, in_polygon,
+            i, self._placements, self._wrench_values, self._has_wrench, in_polygon,
             self._soles,
             self._sole_sizes, batch.force, batch.torque, batch.origin, batch.contact_total,
             batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
