@@ -148,12 +148,35 @@ def test_encoders_round_trip(stamp: int, frame: str, values: list[float], count:
         out = getattr(msg, field)
         assert [out.x, out.y, out.z] == values
     batch = encoder.many(np.array([stamp, stamp + 7]), np.array([values, values[::-1]]))
+    assert encoder.head(stamp) + encoder.body(values) == encoder.triple(stamp, np.array(values))
+    wrench = [*values, *values[::-1]]
+    assert encoder.head(stamp) + encoder.body(wrench) == encoder.many(
+        np.array([stamp]), np.array([wrench]))[0]
     assert batch == [encoder.triple(stamp, np.array(values)),
                      encoder.triple(stamp + 7, np.array(values[::-1]))]
     points = np.arange(3 * count, dtype=float).reshape(count, 3)
     polygon = TYPESTORE.deserialize_cdr(encoder.polygon(stamp, points),
                                         'geometry_msgs/msg/PolygonStamped')
     assert [[p.x, p.y, p.z] for p in polygon.polygon.points] == points.tolist()
+
+
+@settings(max_examples=50, deadline=None)
+@given(stamps, frames, st.lists(st.integers(1, 9), min_size=1, max_size=12), st.data())
+def test_polygons_are_each_rows_polygon(stamp: int, frame: str, counts: list[int],
+                                        data: st.DataObject) -> None:
+    """The column encoder gives each row's :meth:`polygon` message, byte for byte."""
+    encoder = StampedEncoder(frame)
+    n = len(counts)
+    vertices = np.array(data.draw(st.lists(finite, min_size=n * 18, max_size=n * 18))
+                        ).reshape(n, 9, 2)
+    heights = np.array(data.draw(st.lists(finite, min_size=n, max_size=n)))
+    stamps_ns = stamp + 1000 * np.arange(n)
+    out = encoder.polygons(stamps_ns, vertices, np.array(counts), heights)
+    assert out == [encoder.polygon(int(s), np.column_stack([v[:c], np.full(c, h)]))
+                   for s, v, c, h in zip(stamps_ns, vertices, counts, heights, strict=True)]
+    values = vertices[:, :3, 0]
+    assert encoder.records(stamps_ns, values).tobytes() == b''.join(
+        encoder.triple(int(s), v) for s, v in zip(stamps_ns, values, strict=True))
 
 
 def test_truncated_and_foreign_buffers_are_refused() -> None:

@@ -501,3 +501,119 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
             row_flags |= CP_OUTSIDE
         flags[i] = row_flags
     return widest
+
+
+# ----------------------------------------------------------------------- measured row
+@njit(cache=True)
+def normal_forces(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
+                  out: np.ndarray) -> np.ndarray:
+    """Each contact's normal force: its force along its sole frame's z axis [N].
+
+    ``(R_S^T R_W f)_z`` (numpy's products on Pinocchio's column-major rotations, so the
+    same bits as ``(R_S.T @ R_W)[2] @ f``); NaN without a wrench. Arguments as
+    :func:`contacts_row`'s; ``out`` (C,) receives the forces and is returned.
+    """
+    for k in range(len(out)):
+        if not has_wrench[k]:
+            out[k] = _NAN
+            continue
+        frame = np.asfortranarray(placements[0, k, :3, :3])
+        sole = np.asfortranarray(placements[1, k, :3, :3])
+        out[k] = np.dot(np.dot(sole.T, frame)[2], wrenches[k, :3])
+    return out
+
+
+@njit(cache=True)
+def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
+                 has_wrench: np.ndarray, in_polygon: np.ndarray, soles: np.ndarray,
+                 sole_sizes: np.ndarray, force: np.ndarray, torque: np.ndarray,
+                 origin: np.ndarray, contact_total: np.ndarray,
+                 plane_point: np.ndarray, plane_normal: np.ndarray, sole_xy: np.ndarray,
+                 sole_count: np.ndarray, single_sole: np.ndarray) -> int:
+    """Row ``i`` of a measured batch: each contact's wrench and planes in the world, soles.
+
+    Per contact ``k`` with a wrench, from the placements of its wrench frame ``W`` and its
+    sole frame ``S`` in the world: the force ``R_W f`` and the moment ``R_W tau`` (about
+    the origin of ``W``) in world axes, the origin of ``W``, the sole plane's point (the
+    origin of ``S``) and normal (the z axis of ``S``); without one, all NaN. Then the sum
+    of every contact's force and moment about the world origin (``sum p_W x f + tau``),
+    and the vertices of the soles in the polygon (their x, y in the world, one sole after
+    the other; ``single_sole``: a single sole, upright, so its vertices are one ordered
+    polygon).
+
+    The arithmetic is numpy's, operation for operation (``np.dot`` on the same memory
+    layouts, sums in the same order), so the rows are those of the numpy measurement it
+    replaced, bit for bit (``test_monitor_kernels.py`` compares the two).
+
+    Args:
+        i: The row.
+        placements: (2, C, 4, 4) per contact the homogeneous placement of ``W`` [0] and
+            ``S`` [1] in the world (rotations copied column-major, as Pinocchio holds
+            them, for numpy's products) [m].
+        wrenches: (C, 6) force [N] and moment [N m] in ``W`` axes.
+        has_wrench: (C,) whether the contact has a usable wrench.
+        in_polygon: (C,) whether its sole counts in the support polygon.
+        soles: (C, 2, M) sole vertices in ``S`` (x row, y row; padded) [m].
+        sole_sizes: (C,) vertices of each sole.
+        force: The batch's (n, C, 3) world forces, written in row ``i`` [N].
+        torque: (n, C, 3) world moments about the wrench frames' origins [N m].
+        origin: (n, C, 3) wrench frame origins [m].
+        contact_total: (n, 6) summed force and moment about the world origin.
+        plane_point: (n, C, 3) sole frame origins [m].
+        plane_normal: (n, C, 3) sole normals.
+        sole_xy: (n, V, 2) the polygon's sole vertices [m].
+        sole_count: (n,) how many.
+        single_sole: (n,) one upright sole.
+
+    Returns:
+        The number of soles in the polygon.
+    """
+    c = wrenches.shape[0]
+    for k in range(c):
+        if not has_wrench[k]:
+            force[i, k] = _NAN
+            torque[i, k] = _NAN
+            origin[i, k] = _NAN
+            plane_point[i, k] = _NAN
+            plane_normal[i, k] = _NAN
+            continue
+        rotation = np.asfortranarray(placements[0, k, :3, :3])
+        force[i, k] = np.dot(rotation, wrenches[k, :3])
+        torque[i, k] = np.dot(rotation, wrenches[k, 3:])
+        origin[i, k] = placements[0, k, :3, 3]
+        plane_point[i, k] = placements[1, k, :3, 3]
+        plane_normal[i, k] = placements[1, k, :3, 2]
+    # numpy's sums (of up to 7 terms): from 0.0, term after term.
+    f, o, t = force[i], origin[i], torque[i]
+    total = contact_total[i]
+    for j in range(3):
+        s = 0.0
+        for k in range(c):
+            s = s + f[k, j]
+        total[j] = s
+    for j in range(3):
+        a, b = (j + 1) % 3, (j + 2) % 3
+        moment = 0.0
+        s = 0.0
+        for k in range(c):
+            moment = moment + (o[k, a] * f[k, b] - o[k, b] * f[k, a])
+            s = s + t[k, j]
+        total[3 + j] = moment + s
+    count = 0
+    supporting = 0
+    upright = True
+    for k in range(c):
+        if not in_polygon[k]:
+            continue
+        m = sole_sizes[k]
+        xy = np.dot(np.asfortranarray(placements[1, k, :2, :2]),
+                    np.ascontiguousarray(soles[k, :, :m])).T
+        for v in range(m):
+            sole_xy[i, count + v, 0] = xy[v, 0] + placements[1, k, 0, 3]
+            sole_xy[i, count + v, 1] = xy[v, 1] + placements[1, k, 1, 3]
+        upright = upright and placements[1, k, 2, 2] > 0.0
+        count += m
+        supporting += 1
+    sole_count[i] = count
+    single_sole[i] = supporting == 1 and upright
+    return supporting

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .base_state import OdometryBase, StanceFootBase, fixed_frame_motion
 from .criteria import Criteria, MeasuredBatch, compute_criteria, warm_up
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
@@ -103,6 +104,18 @@ class StabilityMonitor:
                                                for c in self.contacts])
         self.max_sole_vertices = sum(len(c.params.sole_vertices) for c in self.contacts
                                      if c.params.support)
+        # Scratch arrays of fill_row's kernel (kernels.contacts_row).
+        count = len(self.contacts)
+        self._placements = np.zeros((2, count, 4, 4))  # wrench frame, sole frame
+        self._wrench_values = np.zeros((count, 6))
+        self._has_wrench = np.zeros(count, dtype=bool)
+        self._in_polygon = np.zeros(count, dtype=bool)
+        self._normal_force = np.zeros(count)
+        self._sole_sizes = np.array([c.sole_in_frame.shape[1] for c in self.contacts],
+                                    dtype=np.int64)
+        self._soles = np.zeros((count, 2, max(self._sole_sizes.max(initial=0), 1)))
+        for k, measured in enumerate(self.contacts):
+            self._soles[k, :, :measured.sole_in_frame.shape[1]] = measured.sole_in_frame
         self._velocity_filter = Differentiator(params.acceleration_cutoff)
         self._acceleration_filter = Differentiator(params.acceleration_cutoff)
         self._contact_filter = MatchedLowPass(params.acceleration_cutoff)
@@ -305,19 +318,18 @@ class StabilityMonitor:
         # Contact states from the normal force along each contact frame's z axis. The
         # relative rotation of wrench frame and contact frame does not depend on the base.
         pin.forwardKinematics(model, data, q)  # frames: only those needed, one by one
+        self._place_contacts(wrench_of)
+        normal = kernels.normal_forces(self._placements, self._wrench_values,
+                                       self._has_wrench, self._normal_force).tolist()
         active: list[bool] = []
         normal_force: list[float] = []
-        for contact, wrench in zip(self.contacts, wrench_of, strict=True):
+        for contact, wrench, fn in zip(self.contacts, wrench_of, normal, strict=True):
             if wrench is None:  # missing, stale or invalid: the state is not known now
                 active.append(contact.detector.active)
                 normal_force.append(float('nan'))
                 if contact.params.support:
                     flags |= CONTACT_UNKNOWN
                 continue
-            relative = (pin.updateFramePlacement(model, data, contact.frame_id).rotation.T
-                        @ pin.updateFramePlacement(model, data,
-                                                   contact.wrench_frames[wrench.frame]).rotation)
-            fn = float(relative[2] @ wrench.force_in_frame)
             normal_force.append(fn)
             active.append(contact.detector.update(fn))
 
@@ -342,17 +354,38 @@ class StabilityMonitor:
         reported = [is_active and wrench is not None
                     for is_active, wrench in zip(active, wrench_of, strict=True)]
         self.fill_row(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
-                      stance_fixed=stance_mode, velocity_known=velocity_known)
+                      stance_fixed=stance_mode, velocity_known=velocity_known,
+                      placed=not stance_mode)  # the stance foot moved the base
         total = batch.contact_total[batch.size - 1]
         if np.isfinite(total).all():  # delayed like the accelerations
             total[:] = self._contact_filter.update(total, dt)
         else:
             self._contact_filter.reset()
 
+    def _place_contacts(self, wrenches: list[WrenchSample | None]) -> None:
+        """Each contact's wrench and its frames' placements into the kernels' arrays.
+
+        For a contact with a wrench: its wrench frame's and sole frame's placements in the
+        world, from the kinematics in ``self.data``.
+        """
+        model, data = self.model, self.data
+        placements = self._placements
+        values, has_wrench = self._wrench_values, self._has_wrench
+        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
+            has_wrench[k] = wrench is not None
+            if wrench is None:
+                continue
+            placements[0, k] = pin.updateFramePlacement(
+                model, data, contact.wrench_frames[wrench.frame]).homogeneous
+            placements[1, k] = pin.updateFramePlacement(model, data,
+                                                        contact.frame_id).homogeneous
+            values[k, :3] = wrench.force_in_frame
+            values[k, 3:] = wrench.torque_in_frame
+
     def fill_row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
               a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
               flags: int, wrench_state: list[int], *, stance_fixed: bool = False,
-              velocity_known: bool = True) -> None:
+              velocity_known: bool = True, placed: bool = False) -> None:
         """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
 
         The measurement of a known state (``q``, ``v``, ``a``; wrench frames checked by
@@ -364,6 +397,8 @@ class StabilityMonitor:
         ``stance_fixed``: ``v`` and ``a`` already hold the active support sole at rest
         (``base.source: stance_foot``), so in single support they are the FRI's
         reconstruction and it is not computed a second time.
+
+        ``placed``: :meth:`_place_contacts` ran for these ``q`` and ``wrenches`` already.
         """
         model, data = self.model, self.data
         i = batch.size
@@ -386,47 +421,23 @@ class StabilityMonitor:
         else:
             batch.hg[i] = np.nan
             batch.com_velocity[i] = np.nan
-        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
-            if wrench is None:
-                batch.force[i, k] = np.nan
-                batch.torque[i, k] = np.nan
-                batch.origin[i, k] = np.nan
-                batch.plane_point[i, k] = np.nan
-                batch.plane_normal[i, k] = np.nan
-                continue
-            placement = pin.updateFramePlacement(model, data,
-                                                 contact.wrench_frames[wrench.frame])
-            rotation = placement.rotation
-            batch.force[i, k] = rotation @ wrench.force_in_frame
-            batch.torque[i, k] = rotation @ wrench.torque_in_frame
-            batch.origin[i, k] = placement.translation
-            sole = pin.updateFramePlacement(model, data, contact.frame_id)
-            batch.plane_point[i, k] = sole.translation
-            batch.plane_normal[i, k] = sole.rotation[:, 2]
-        f, o = batch.force[i], batch.origin[i]  # (C, 3); np.cross is slow on small arrays
-        total = batch.contact_total[i]
-        total[:3] = f.sum(axis=0)
-        total[3] = (o[:, 1] * f[:, 2] - o[:, 2] * f[:, 1]).sum()
-        total[4] = (o[:, 2] * f[:, 0] - o[:, 0] * f[:, 2]).sum()
-        total[5] = (o[:, 0] * f[:, 1] - o[:, 1] * f[:, 0]).sum()
-        total[3:] += batch.torque[i].sum(axis=0)
-        count = 0
-        supporting = 0
-        upright = True
-        for contact, is_active in zip(self.contacts, active, strict=True):
-            if not (is_active and contact.params.support) or flags & CONTACT_UNKNOWN:
-                continue
-            placement = pin.updateFramePlacement(model, data, contact.frame_id)
-            rotation = placement.rotation
-            sole = contact.sole_in_frame
-            m = sole.shape[1]
-            batch.sole_xy[i, count:count + m] = (
-                (rotation[:2, :2] @ sole).T + placement.translation[:2])
-            upright = upright and rotation[2, 2] > 0.0
-            count += m
-            supporting += 1
-        batch.sole_count[i] = count
-        batch.single_sole[i] = supporting == 1 and upright
+        # The frame placements into arrays; the arithmetic in the compiled kernel.
+        if not placed:
+            self._place_contacts(wrenches)
+        in_polygon = self._in_polygon
+        unknown = bool(flags & CONTACT_UNKNOWN)
+        for k, (contact, wrench, is_active) in enumerate(zip(self.contacts, wrenches, active,
+                                                             strict=True)):
+            in_polygon[k] = is_active and contact.params.support and not unknown
+            if in_polygon[k] and wrench is None:  # (measure never asks for it)
+                self._placements[1, k] = pin.updateFramePlacement(
+                    model, data, contact.frame_id).homogeneous
+        supporting = kernels.contacts_row(
+            i, self._placements, self._wrench_values, self._has_wrench, in_polygon,
+            self._soles,
+            self._sole_sizes, batch.force, batch.torque, batch.origin, batch.contact_total,
+            batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
+            batch.single_sole)
         if supporting == 1 and a is not None:
             stance = next(k for k, c in enumerate(self.contacts)
                           if active[k] and c.params.support)

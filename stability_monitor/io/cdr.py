@@ -14,6 +14,8 @@ sequences are ``uint32`` count + elements.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +24,7 @@ from ..core.samples import JointStateSample, OdometrySample, WrenchSample
 _HEADER_LE = (b'\x00\x01\x00\x00', b'\x00\x01\x00\x01', b'\x00\x01\x00\x02', b'\x00\x01\x00\x03')
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
+_F64x3 = struct.Struct('<3d')
 _F64x6 = struct.Struct('<6d')
 _EMPTY = np.zeros(0)
 
@@ -178,6 +181,30 @@ class StampedEncoder:
         after_header = 4 + 8 + len(self._frame)
         self._pad8 = b'\x00' * (-(after_header - 4) % 8)
         self._pad4 = b'\x00' * (-(after_header - 4) % 4)
+        self._layouts: dict[tuple[str, int], np.dtype[Any]] = {}
+
+    def _layout(self, kind: str, count: int) -> np.dtype[Any]:
+        """The record layout of ``count`` float64 values (``f8``) or float32 points."""
+        layout = self._layouts.get((kind, count))
+        if layout is None:
+            fields: list[tuple[Any, ...]] = [
+                ('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
+                ('frame', f'V{len(self._frame)}')]
+            if kind == 'f8':
+                fields += [('pad', f'V{len(self._pad8)}'), ('values', '<f8', (count,))]
+            else:
+                fields += [('pad', f'V{len(self._pad4)}'), ('count', '<u4'),
+                           ('points', '<f4', (count, 3))]
+            layout = self._layouts[kind, count] = np.dtype(fields)
+        return layout
+
+    def head(self, stamp_ns: int) -> bytes:
+        """What a :meth:`triple` or ``WrenchStamped`` message of ``stamp_ns`` starts with."""
+        return self._header(stamp_ns) + self._pad8
+
+    def body(self, values: Sequence[float]) -> bytes:
+        """What follows :meth:`head`: three (or six, a wrench) float64."""
+        return (_F64x3 if len(values) == 3 else _F64x6).pack(*values)
 
     def _header(self, stamp_ns: int) -> bytes:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -193,10 +220,15 @@ class StampedEncoder:
 
         ``k = 3``: :meth:`triple` messages; ``k = 6``: ``WrenchStamped`` (force, torque).
         """
+        records = self.records(stamps_ns, values)
+        buffer = records.tobytes()
+        size = records.shape[1]
+        return [buffer[k:k + size] for k in range(0, len(buffer), size)]
+
+    def records(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The messages of :meth:`many` as rows of an (n, size) uint8 array."""
         n = len(stamps_ns)
-        layout = np.dtype([('encapsulation', 'V4'), ('sec', '<i4'), ('nanosec', '<u4'),
-                           ('frame', f'V{len(self._frame)}'), ('pad', f'V{len(self._pad8)}'),
-                           ('values', '<f8', (values.shape[1],))])
+        layout = self._layout('f8', values.shape[1])
         records = np.zeros(n, dtype=layout)
         records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
         sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
@@ -204,14 +236,43 @@ class StampedEncoder:
         records['nanosec'] = nanosec
         records['frame'] = np.void(self._frame)
         records['values'] = values
-        buffer = records.tobytes()
-        size = layout.itemsize
-        return [buffer[i * size:(i + 1) * size] for i in range(n)]
+        return records.view(np.uint8).reshape(n, layout.itemsize)
 
     def polygon(self, stamp_ns: int, points: np.ndarray) -> bytes:
         """A ``PolygonStamped`` from an (N, 3) array [m]."""
         body = np.ascontiguousarray(points, dtype='<f4').tobytes()
         return self._header(stamp_ns) + self._pad4 + _U32.pack(len(points)) + body
+
+    def polygons(self, stamps_ns: np.ndarray, vertices: np.ndarray, counts: np.ndarray,
+                 heights: np.ndarray) -> list[bytes]:
+        """Many :meth:`polygon` messages: row ``i`` the first ``counts[i]`` of its vertices.
+
+        Args:
+            stamps_ns: (n,) stamps [ns].
+            vertices: (n, H, 2) x, y of each row's vertices [m].
+            counts: (n,) vertices of each row (at least 1).
+            heights: (n,) z of each row's vertices [m].
+        """
+        out: list[bytes] = [b''] * len(stamps_ns)
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+        for count in np.unique(counts).tolist():
+            rows = np.flatnonzero(counts == count)
+            layout = self._layout('f4', count)
+            records = np.zeros(len(rows), dtype=layout)
+            records['encapsulation'] = np.void(b'\x00\x01\x00\x00')
+            records['sec'] = sec[rows]
+            records['nanosec'] = nanosec[rows]
+            records['frame'] = np.void(self._frame)
+            records['count'] = count
+            points = np.empty((len(rows), count, 3))
+            points[:, :, :2] = vertices[rows, :count]
+            points[:, :, 2] = np.asarray(heights)[rows, None]
+            records['points'] = points
+            buffer = records.tobytes()
+            size = layout.itemsize
+            for k, row in enumerate(rows.tolist()):
+                out[row] = buffer[k * size:(k + 1) * size]
+        return out
 
 
 class _Buffer:

@@ -6,6 +6,8 @@ publishes the bytes) and ``analyze`` (which writes them into its bag) share them
 
 from __future__ import annotations
 
+import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -68,27 +70,110 @@ def markers(criteria: Criteria, row: int, polygon: np.ndarray | None,
     """Row ``row`` as a serialized MarkerArray: a sphere per ground point, the polygon.
 
     A point undefined at the instant is a DELETE of its sphere; the polygon a closed
-    line strip on the support plane.
+    line strip on the support plane. The message is a template of its layout (one per
+    polygon size) with the numbers written in: the bytes of :func:`serialize_markers`.
     """
-    t = _types()
     stamp = int(criteria.stamp_ns[row])
     height = float(criteria.ground_z[row])
-    out = []
-    for k, point in enumerate(POINTS):
-        xy = getattr(criteria, point.source)[row]
-        defined = bool(np.isfinite(xy).all())
-        position = (float(xy[0]), float(xy[1]), height) if defined else (0.0, 0.0, 0.0)
-        out.append(_marker(stamp, world_frame, 'stability_points', k, _SPHERE,
-                           _ADD if defined else _DELETE, position, 0.03,
-                           _rgb(point.colour), []))
-    vertices = [] if polygon is None else [
-        t['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2]))
-        for p in [*polygon, polygon[0]]]
-    out.append(_marker(stamp, world_frame, 'support_polygon', 0, _LINE_STRIP,
-                       _DELETE if polygon is None else _ADD, (0.0, 0.0, 0.0), 0.005,
-                       (0.2, 0.2, 0.2), vertices))
+    spheres = []
+    for point in POINTS:
+        x, y = getattr(criteria, point.source)[row].tolist()
+        if math.isfinite(x) and math.isfinite(y):
+            spheres.append((_ADD, (x, y, height)))
+        else:
+            spheres.append((_DELETE, (0.0, 0.0, 0.0)))
+    vertices = [] if polygon is None else [*polygon.tolist(), polygon[0].tolist()]
+    key = (world_frame, len(vertices))
+    template = _TEMPLATES.get(key)
+    if template is None:
+        if len(_TEMPLATES) > 64:
+            _TEMPLATES.clear()
+        template = _TEMPLATES[key] = _MarkerTemplate(world_frame, len(vertices))
+    return template.fill(stamp, spheres, _DELETE if polygon is None else _ADD, vertices)
+
+
+def serialize_markers(stamp_ns: int, world_frame: str,
+                      spheres: list[tuple[int, tuple[float, float, float]]],
+                      polygon_action: int, vertices: list[list[float]]) -> bytes:
+    """A MarkerArray through ``rosbags``: spheres ``(action, position)``, the polygon line.
+
+    The reference of :func:`markers` (which fills a template of this serialization).
+    """
+    t = _types()
+    out = [_marker(stamp_ns, world_frame, 'stability_points', k, _SPHERE, action, position,
+                   0.03, _rgb(point.colour), [])
+           for k, (point, (action, position)) in enumerate(zip(POINTS, spheres,
+                                                                strict=True))]
+    points = [t['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2]))
+              for p in vertices]
+    out.append(_marker(stamp_ns, world_frame, 'support_polygon', 0, _LINE_STRIP,
+                       polygon_action, (0.0, 0.0, 0.0), 0.005, (0.2, 0.2, 0.2), points))
     message = t['visualization_msgs/msg/MarkerArray'](markers=out)
     return bytes(typestore().serialize_cdr(message, MARKER_ARRAY))
+
+
+class _MarkerTemplate:
+    """A MarkerArray of one polygon size, and where its variable numbers lie.
+
+    Found by serializing it once with distinct sentinel values (each must occur exactly
+    once in the bytes) in place of the stamps, actions, positions and vertices.
+    """
+
+    def __init__(self, world_frame: str, vertices: int) -> None:
+        sec, nanosec = 0x5EC0_0DE5, 0x3A5E_C0DE
+        count = len(POINTS)
+        spheres = [(0x0A_C710 + k, (1e15 + 3 * k, 1e15 + 3 * k + 1, 1e15 + 3 * k + 2))
+                   for k in range(count)]
+        polygon_action = 0x0A_C710 + count
+        points = [[2e15 + 3 * j + a for a in range(3)] for j in range(vertices)]
+        self.data = serialize_markers(sec * 1_000_000_000 + nanosec, world_frame, spheres,
+                                      polygon_action, points)
+
+        def find(raw: bytes, times: int = 1) -> list[int]:
+            found = []
+            start = self.data.find(raw)
+            while start >= 0:
+                found.append(start)
+                start = self.data.find(raw, start + 1)
+            if len(found) != times:
+                raise ValueError('MarkerArray template: a sentinel is not unique')
+            return found
+
+        self.stamps = find(_STAMP.pack(sec, nanosec), count + 1)
+        self.actions = [find(_I32.pack(action))[0]
+                        for action in [*(a for a, _ in spheres), polygon_action]]
+        self.positions = [find(_F64.pack(p[0]))[0] for _, p in spheres]
+        self.vertices = find(_F64.pack(points[0][0]))[0] if vertices else 0
+        for k, (_, p) in enumerate(spheres):  # x, y, z of a position follow each other
+            if find(_F64x3.pack(*p)) != [self.positions[k]]:
+                raise ValueError('MarkerArray template: positions not contiguous')
+        if vertices and find(np.array(points).tobytes()) != [self.vertices]:
+            raise ValueError('MarkerArray template: vertices not contiguous')
+        self.size = vertices
+
+    def fill(self, stamp_ns: int, spheres: list[tuple[int, tuple[float, float, float]]],
+             polygon_action: int, vertices: list[list[float]]) -> bytes:
+        """The message with these values (as :func:`serialize_markers` would make it)."""
+        out = bytearray(self.data)
+        stamp = _STAMP.pack(*divmod(stamp_ns, 1_000_000_000))
+        for offset in self.stamps:
+            out[offset:offset + 8] = stamp
+        for offset, (action, _) in zip(self.actions, spheres, strict=False):
+            _I32.pack_into(out, offset, action)
+        _I32.pack_into(out, self.actions[-1], polygon_action)
+        for offset, (_, position) in zip(self.positions, spheres, strict=True):
+            _F64x3.pack_into(out, offset, *position)
+        if self.size:
+            out[self.vertices:self.vertices + 24 * self.size] = np.asarray(
+                vertices, dtype='<f8').tobytes()
+        return bytes(out)
+
+
+_TEMPLATES: dict[tuple[str, int], _MarkerTemplate] = {}
+_STAMP = struct.Struct('<iI')
+_I32 = struct.Struct('<i')
+_F64 = struct.Struct('<d')
+_F64x3 = struct.Struct('<3d')
 
 
 class RobotTf:
@@ -118,21 +203,59 @@ class RobotTf:
         if root is None:
             raise ValueError('the model has no root link')
         self.root = root
+        self._layout: _TfLayout | None = None
 
     def message(self, stamp_ns: int, q: np.ndarray) -> bytes:
         """A serialized ``TFMessage`` for the configuration ``q``."""
-        t = _types()
-        pin.framesForwardKinematics(self.model, self.data, q)
-        placements = self.data.oMf
-        names = self.model.frames
-        transforms = [self._transform(stamp_ns, self.world_frame, str(names[self.root].name),
-                                      placements[self.root])]
-        for parent, child in self.links:
-            transforms.append(self._transform(
-                stamp_ns, str(names[parent].name), str(names[child].name),
-                placements[parent].actInv(placements[child])))
-        message = t['tf2_msgs/msg/TFMessage'](transforms=transforms)
-        return bytes(typestore().serialize_cdr(message, TF_MESSAGE))
+        return self.messages(np.array([stamp_ns], dtype=np.int64), q[None])[0]
+
+    def messages(self, stamps_ns: np.ndarray, qs: np.ndarray) -> list[bytes]:
+        """Serialized ``TFMessage`` for each configuration of ``qs`` (n, nq).
+
+        One layout for every message (the frame names do not change): a template
+        serialized once, then the stamps and the transforms written into its copies.
+        """
+        n = len(stamps_ns)
+        if not n:
+            return []
+        if self._layout is None:
+            self._layout = _TfLayout(self)
+        layout = self._layout
+        frames = layout.frames
+        count = len(frames)
+        rotations = np.empty((n, count, 3, 3))
+        translations = np.empty((n, count, 3))
+        model, data = self.model, self.data
+        for k in range(n):
+            pin.framesForwardKinematics(model, data, qs[k])
+            placements = data.oMf
+            for j, frame in enumerate(frames):
+                placement = placements[frame]
+                rotations[k, j] = placement.rotation
+                translations[k, j] = placement.translation
+        # The root from the world, every other link from its parent: parent^-1 * child.
+        parent_r = rotations[:, layout.parents]
+        parent_t = translations[:, layout.parents]
+        child_r = rotations[:, layout.children]
+        relative_r = np.matmul(np.swapaxes(parent_r, -1, -2), child_r)
+        relative_t = np.matmul(np.swapaxes(parent_r, -1, -2),
+                               (translations[:, layout.children] - parent_t)[..., None])[..., 0]
+        relative_r[:, 0] = child_r[:, 0]
+        relative_t[:, 0] = translations[:, layout.children[0]]
+        values = np.empty((n, len(layout.children), 7))
+        values[..., :3] = relative_t
+        values[..., 3:] = quaternions_xyzw(relative_r)
+        out = np.repeat(layout.template[None], n, axis=0)
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+        stamp = np.empty((n, 2), dtype='<u4')
+        stamp[:, 0] = sec.astype('<i4').view('<u4')
+        stamp[:, 1] = nanosec
+        out[:, layout.stamp_bytes] = np.repeat(stamp.view(np.uint8), len(layout.children),
+                                               axis=0).reshape(n, -1)
+        out[:, layout.value_bytes] = values.astype('<f8').view(np.uint8).reshape(n, -1)
+        buffer = out.tobytes()
+        size = out.shape[1]
+        return [buffer[k:k + size] for k in range(0, len(buffer), size)]
 
     @staticmethod
     def _transform(stamp_ns: int, parent: str, child: str, placement: pin.SE3) -> Any:
@@ -152,3 +275,85 @@ def string(text: str) -> bytes:
     """A serialized ``std_msgs/String``."""
     return bytes(typestore().serialize_cdr(_types()['std_msgs/msg/String'](data=text),
                                            STRING))
+
+
+class _TfLayout:
+    """Where the stamps and the numbers of a robot's ``TFMessage`` lie in its CDR.
+
+    Attributes:
+        template: The message serialized with zero stamps and identity transforms.
+        frames: The body frames whose placements the transforms need.
+        parents: Per transform, the index in ``frames`` of its parent (the root's: itself).
+        children: Per transform, the index in ``frames`` of its child.
+        stamp_bytes: Byte positions of every transform's (sec, nanosec).
+        value_bytes: Byte positions of every transform's translation and rotation (7 f64).
+    """
+
+    def __init__(self, tf: RobotTf) -> None:
+        names = tf.model.frames
+        pairs = [(tf.root, tf.root), *tf.links]
+        self.frames = sorted({f for pair in pairs for f in pair})
+        where = {f: k for k, f in enumerate(self.frames)}
+        self.parents = np.array([where[p] for p, _ in pairs])
+        self.children = np.array([where[c] for _, c in pairs])
+        t = _types()
+        identity = pin.SE3.Identity()
+        transforms = [tf._transform(0, tf.world_frame, str(names[tf.root].name), identity)]
+        transforms += [tf._transform(0, str(names[p].name), str(names[c].name), identity)
+                       for p, c in tf.links]
+        message = t['tf2_msgs/msg/TFMessage'](transforms=transforms)
+        self.template = np.frombuffer(bytes(typestore().serialize_cdr(message, TF_MESSAGE)),
+                                      dtype=np.uint8)
+        # XCDR1: fields aligned to their size from the end of the 4-byte header.
+        stamps, values = [], []
+        pos = 8  # header, uint32 count
+        for transform in transforms:
+            stamps.append(pos)  # sec, nanosec (already 4-aligned)
+            pos += 8
+            for text in (transform.header.frame_id, transform.child_frame_id):
+                pos += -(pos - 4) % 4
+                pos += 4 + len(text.encode()) + 1
+            pos += -(pos - 4) % 8
+            values.append(pos)
+            pos += 56
+        if pos != len(self.template):
+            raise ValueError('TFMessage layout does not match its serialization')
+        self.stamp_bytes = (np.array(stamps)[:, None] + np.arange(8)).ravel()
+        self.value_bytes = (np.array(values)[:, None] + np.arange(56)).ravel()
+
+
+def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), as Eigen makes them.
+
+    Eigen's (and so ``pin.Quaternion(R)``'s) branch on the trace and the largest diagonal
+    element, operation for operation, so both give the same numbers.
+    """
+    r = rotations.reshape(-1, 3, 3)
+    out = np.empty((len(r), 4))
+    trace = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
+    positive = trace > 0.0
+    if positive.any():
+        m = r[positive]
+        t = np.sqrt(trace[positive] + 1.0)
+        w = 0.5 * t
+        t = 0.5 / t
+        out[positive, 0] = (m[:, 2, 1] - m[:, 1, 2]) * t
+        out[positive, 1] = (m[:, 0, 2] - m[:, 2, 0]) * t
+        out[positive, 2] = (m[:, 1, 0] - m[:, 0, 1]) * t
+        out[positive, 3] = w
+    for k in np.flatnonzero(~positive).tolist():
+        m = r[k]
+        i = 0
+        if m[1, 1] > m[0, 0]:
+            i = 1
+        if m[2, 2] > m[i, i]:
+            i = 2
+        j = (i + 1) % 3
+        h = (j + 1) % 3
+        t = float(np.sqrt(m[i, i] - m[j, j] - m[h, h] + 1.0))
+        out[k, i] = 0.5 * t
+        t = 0.5 / t
+        out[k, 3] = (m[h, j] - m[j, h]) * t
+        out[k, j] = (m[j, i] + m[i, j]) * t
+        out[k, h] = (m[h, i] + m[i, h]) * t
+    return out.reshape(*rotations.shape[:-2], 4)
