@@ -27,6 +27,41 @@ FAR_OUTSIDE_M = 0.25
 MARGIN_FLOOR_MM = 300.0
 
 
+#: A time series longer than this many buckets is drawn as its min/max envelope.
+ENVELOPE_BUCKETS = 2000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` reduced to each bucket's minimum and maximum, in their order.
+
+    A long bag has far more samples than the figure has pixels: drawing each bucket's
+    extremes keeps every spike and every gap (a bucket without a value stays a gap) at a
+    fraction of matplotlib's time and memory.
+    """
+    n = len(t)
+    size = -(-n // buckets)
+    if size <= 2:
+        return t, y
+    m = -(-n // size)
+    values = np.full(m * size, np.nan)
+    values[:n] = y
+    values = values.reshape(m, size)
+    times = np.full(m * size, np.nan)
+    times[:n] = t
+    times = times.reshape(m, size)
+    empty = np.isnan(values).all(axis=1)
+    filled = np.where(np.isnan(values), np.inf, values)
+    low = filled.argmin(axis=1)
+    high = np.where(np.isnan(values), -np.inf, values).argmax(axis=1)
+    first, second = np.minimum(low, high), np.maximum(low, high)
+    rows = np.arange(m)
+    out_t = np.column_stack([times[rows, first], times[rows, second]]).ravel()
+    out_y = np.column_stack([values[rows, first], values[rows, second]]).ravel()
+    out_y[np.repeat(empty, 2)] = np.nan
+    return out_t, out_y
+
+
 def _unstable_spans(t: np.ndarray, unstable: np.ndarray) -> list[tuple[float, float]]:
     spans = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], unstable.astype(int), [0]])))
@@ -39,7 +74,7 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
     """External force magnitude (a push is a spike) and each contact's friction margin."""
     force = np.linalg.norm(np.column_stack([table.column(f'ext_force_{a}') for a in 'xyz']),
                            axis=1)
-    axis.plot(t, force, color='#8c564b', linewidth=1.0, label='|external force| [N]')
+    axis.plot(*envelope(t, force), color='#8c564b', linewidth=1.0, label='|external force| [N]')
     finite = force[np.isfinite(force)]
     if len(finite):  # an impact (a fall) would flatten the rest
         axis.set_ylim(0.0, max(1.25 * float(np.percentile(finite, 99.0)), 10.0))
@@ -53,7 +88,7 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
     for contact in table.contacts:
         margin = table.column(f'friction_{contact}_margin')
         if np.isfinite(margin).any():
-            friction.plot(t, margin, next(styles, '-'), color='#17becf', linewidth=0.9,
+            friction.plot(*envelope(t, margin), next(styles, '-'), color='#17becf', linewidth=0.9,
                           label=f'{contact} friction margin')
     friction.axhline(0.0, color='#17becf', linewidth=0.6)
     friction.set_ylim(-0.5, None)
@@ -156,7 +191,7 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     for point in POINTS:
         margin = table.column(f'{point.csv}_margin')
         if np.isfinite(margin).any():
-            margins.plot(t, np.maximum(margin * 1000.0, floor), color=point.colour,
+            margins.plot(*envelope(t, np.maximum(margin * 1000.0, floor)), color=point.colour,
                          linewidth=1.0, label=point.label)
         if point.name in UNSTABLE_WHEN_OUTSIDE:
             unstable |= np.nan_to_num(margin, nan=1.0) < 0.0
@@ -171,9 +206,9 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     margins.grid(alpha=0.3)
 
     for axis, style in (('x', '-'), ('y', '--')):
-        rate.plot(t, table.column(f'hgdot_{axis}'), style, color='#ff7f0e', linewidth=1.0,
-                  label=f'model Hdot_G {axis}')
-        rate.plot(t, table.column(f'hgdot_meas_{axis}'), style, color='#1f77b4',
+        rate.plot(*envelope(t, table.column(f'hgdot_{axis}')), style, color='#ff7f0e',
+                  linewidth=1.0, label=f'model Hdot_G {axis}')
+        rate.plot(*envelope(t, table.column(f'hgdot_meas_{axis}')), style, color='#1f77b4',
                   linewidth=1.0, alpha=0.8, label=f'measured Hdot_G {axis} (Eq. 5)')
     both = np.concatenate([table.column('hgdot_x'), table.column('hgdot_y'),
                            table.column('hgdot_meas_x'), table.column('hgdot_meas_y')])
