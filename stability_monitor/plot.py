@@ -80,8 +80,8 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
         axis.set_ylim(0.0, max(1.25 * float(np.percentile(finite, 99.0)), 10.0))
     axis.set_ylabel('external force [N] (0-99 % range shown)')
     axis.set_xlabel('time [s]')
-    axis.set_title('Estimated external force (pushes: m (a_G - g) - sum of the measured '
-                   'contact forces) and friction margins')
+    axis.set_title('External force (pushes: m (a_G - g) - the measured contact forces) '
+                   'and friction margins')
     axis.grid(alpha=0.3)
     friction = axis.twinx()
     styles = iter(('-', '--', ':', '-.'))
@@ -144,8 +144,12 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     stamps = table.stamps_ns
     t = (stamps - stamps[0]) * 1e-9
     lanes = len(table.contacts) + len({(e.kind, e.contact) for e in events})
-    fig = plt.figure(figsize=(15, 12 + 0.15 * lanes), layout='constrained')
-    grid = fig.add_gridspec(4, 2, width_ratios=[1.0, 1.35],
+    height = 12 + 0.15 * lanes
+    # Fixed margins [inches]: matplotlib's constrained layout took a third of the drawing.
+    fig = plt.figure(figsize=(15, height))
+    grid = fig.add_gridspec(4, 2, width_ratios=[1.0, 1.35], left=0.06, right=0.94,
+                            bottom=0.5 / height, top=1.0 - 0.7 / height, wspace=0.28,
+                            hspace=0.32,
                             height_ratios=[0.25 + 0.12 * lanes, 1.0, 1.0, 1.0])
     top = fig.add_subplot(grid[:, 0])
     timeline = fig.add_subplot(grid[0, 1])
