@@ -134,6 +134,17 @@ def test_runtime_parameters(make_node) -> None:
     assert not bad.successful
     assert "parameter 'wrench_timeout' must be positive" in bad.reason
     assert node.params.wrench_timeout == pytest.approx(0.02)
+    # The event thresholds too: the detector takes them, a bad one is refused.
+    events = node.set_parameters([Parameter('events.push_force', Parameter.Type.DOUBLE, 12.5),
+                                  Parameter('events.min_duration', Parameter.Type.DOUBLE,
+                                            0.02)])[0]
+    assert events.successful, events.reason
+    assert node.events.push_force == pytest.approx(12.5)
+    assert node.events.min_duration_ns == 20_000_000
+    bad = node.set_parameters([Parameter('events.fall_speed', Parameter.Type.DOUBLE, 0.0)])[0]
+    assert not bad.successful
+    assert "'events.fall_speed'" in bad.reason
+    assert node.events.params.fall_speed == pytest.approx(0.3)
     model = node.set_parameters([Parameter('left_foot.frame', Parameter.Type.STRING,
                                            'left_foot_link')])[0]
     assert not model.successful

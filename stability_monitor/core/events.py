@@ -283,9 +283,8 @@ class EventDetector:
 
     def __init__(self, params: EventParams, contacts: Sequence[str], support: Sequence[bool],
                  weight: float) -> None:
-        self.params = params
-        self.push_force = params.push_force or PUSH_WEIGHT_FRACTION * weight
-        self.min_duration_ns = round(params.min_duration * 1e9)
+        self.weight = weight
+        self.set_params(params)
         self.fall = _Track('fall', self._fall, True, point='gcom')
         self.tracks = [
             *(_Track(f'{point}_outside', self._outside(point), True, point=point)
@@ -296,6 +295,12 @@ class EventDetector:
               for k, name in enumerate(contacts) if support[k]),
             _Track('flight', self._flight, True),
         ]
+
+    def set_params(self, params: EventParams) -> None:
+        """New thresholds (the node's runtime parameters); spans under way go on."""
+        self.params = params
+        self.push_force = params.push_force or PUSH_WEIGHT_FRACTION * self.weight
+        self.min_duration_ns = round(params.min_duration * 1e9)
 
     def add(self, batch: Criteria | EventRows) -> list[Event]:
         """Take a batch of rows (in stamp order); return the events that ended for good."""

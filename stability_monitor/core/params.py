@@ -137,16 +137,16 @@ PARAMETERS: tuple[Parameter, ...] = (
               not_negative, node_only=True, runtime=True),
     Parameter('events.min_duration', float, 0.005,
               'stability events: spans of one kind closer than this are merged, then '
-              'shorter ones dropped [s]', not_negative),
+              'shorter ones dropped [s]', not_negative, runtime=True),
     Parameter('events.push_force', float, 0.0,
               'a `push` event: external force above this [N] (0: 5 % of the weight)',
-              not_negative),
+              not_negative, runtime=True),
     Parameter('events.zmp_cop_distance', float, 0.03,
               'a `zmp_cop_disagree` event: model ZMP this far from the measured CoP [m]',
-              positive),
+              positive, runtime=True),
     Parameter('events.fall_speed', float, 0.3,
               'a `fall` starts when the ground CoM is outside the support polygon (or no '
-              'support) while the CoM descends faster than this [m/s]', positive),
+              'support) while the CoM descends faster than this [m/s]', positive, runtime=True),
 )
 
 #: Prefixes of the grouped keys (``base.frame``, ``events.min_duration``): one dataclass each.

@@ -425,6 +425,9 @@ class StabilityMonitorNode(Node):
         if self.session is not None:
             self.session.flush()
             self.session.set_params(params)
+        if self.events is not None:
+            self._find_events()  # the rows so far under the thresholds they came with
+            self.events.set_params(params.events)
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ diagnostics
