@@ -28,10 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .core.criteria import GROUND_POINTS
 from .core.errors import ConfigError, StabilityMonitorError
 from .core.events import KINDS, Event, format_stamp
 from .core.params import as_flat, load_params
+from .quantities import POINTS
 
 __all__ = ['BatchResult', 'batch', 'fleet_columns']
 
@@ -45,7 +45,7 @@ FLEET_BASE = ('bag', 'path', 'status', 'error', 'start', 'duration', 'samples', 
 
 def fleet_columns() -> tuple[str, ...]:
     """Every column of ``fleet.parquet``, in order."""
-    return (*FLEET_BASE, *(f'min_{p}_margin' for p in GROUND_POINTS),
+    return (*FLEET_BASE, *(f'min_{p.name}_margin' for p in POINTS),
             *(f'{kind}_events' for kind in KINDS))
 
 
@@ -61,6 +61,7 @@ class BatchResult:
     Attributes:
         rows: One fleet row per bag, in the order the bags were given.
         events: Every event, each with its bag.
+        workers: Local worker processes used (0 on a Dask cluster).
         analysed: Bags analysed in this run.
         skipped: Bags whose outputs were already there (same key).
         failed: Bags with an error (damaged ones included).
@@ -71,6 +72,7 @@ class BatchResult:
 
     rows: list[dict[str, Any]]
     events: list[dict[str, Any]]
+    workers: int = 0
     analysed: int = 0
     skipped: int = 0
     failed: list[str] = field(default_factory=list)
@@ -156,10 +158,10 @@ def analyze_one(bag: Path, out_dir: Path, params_path: Path, key: str, urdf: str
         if len(stamps):
             row['start'] = stamps[0] * 1e-9
             row['duration'] = (stamps[-1] - stamps[0]) * 1e-9
-        for point, prefix in zip(GROUND_POINTS, _margin_columns(), strict=True):
-            column = table.column(prefix) if len(stamps) else np.array([])
+        for point in POINTS:
+            column = table.column(f'{point.csv}_margin')
             finite = column[np.isfinite(column)]
-            row[f'min_{point}_margin'] = float(finite.min()) if finite.size else None
+            row[f'min_{point.name}_margin'] = float(finite.min()) if finite.size else None
         for event in summary.events:
             row[f'{event.kind}_events'] += 1
         events = [_event_record(name, event) for event in summary.events]
@@ -182,11 +184,6 @@ def analyze_one(bag: Path, out_dir: Path, params_path: Path, key: str, urdf: str
 def summary_was_partial(row: dict[str, Any]) -> bool:
     """A row with an error that still has analysed samples (a damaged bag)."""
     return bool(row['samples']) and row['failed'] < row['samples']
-
-
-def _margin_columns() -> list[str]:
-    from .quantities import POINTS
-    return [f'{point.csv}_margin' for point in POINTS]
 
 
 def _where(err: BaseException) -> str:
@@ -325,7 +322,8 @@ def batch(bags: Sequence[Path], params_path: Path, out: Path, *, jobs: int | Non
     events_path = out / 'events.parquet'
     pq.write_table(pa.Table.from_pylist(rows, schema=_fleet_schema(pa)), fleet)
     pq.write_table(pa.Table.from_pylist(events, schema=_events_schema(pa)), events_path)
-    return BatchResult(rows=rows, events=events, analysed=len(todo), skipped=skipped,
+    return BatchResult(rows=rows, events=events, workers=0 if scheduler else workers,
+                       analysed=len(todo), skipped=skipped,
                        failed=[row['bag'] for row in rows if row['error']], fleet=fleet,
                        events_path=events_path, seconds=time.perf_counter() - started)
 

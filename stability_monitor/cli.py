@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,6 +16,34 @@ if TYPE_CHECKING:
     from .analyze import AnalysisSummary
 
 PROG = 'stability-monitor'
+
+
+@contextmanager
+def _progress(label: str, unit: str, quiet: bool) -> Iterator[Callable[[int, int], None]]:
+    """A progress bar as the ``progress(done, total)`` callback of ``analyze`` and ``batch``.
+
+    Shown on a terminal only: not when quiet, not in CI.
+    """
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn(label), BarColumn(), TextColumn('{task.completed}/{task.total} '
+                  f'{unit}'), TimeRemainingColumn(), disable=quiet or not sys.stderr.isatty(),
+                  transient=True) as bar:
+        task = bar.add_task(label, total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield progress
+
+
+def _analysis_options(parser: argparse.ArgumentParser, params_help: str) -> None:
+    """The options ``analyze`` and ``batch`` share."""
+    parser.add_argument('--params', type=Path, required=True, help=params_help)
+    parser.add_argument('--urdf', help='URDF file (overrides robot_description_file)')
+    parser.add_argument('--no-bag', action='store_true', help='do not write stability.mcap')
+    parser.add_argument('--no-plot', action='store_true', help='do not write stability.png')
+    parser.add_argument('-q', '--quiet', action='store_true', help='print errors only')
 
 
 #: Events listed at the end of ``analyze`` (the rest are in events.csv).
@@ -39,20 +67,10 @@ def events_table(summary: AnalysisSummary) -> list[str]:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
     from .analyze import analyze
 
     params = load_params(args.params)
-    show = sys.stderr.isatty() and not args.quiet
-    with Progress(TextColumn('analyzing'), BarColumn(), TextColumn('{task.completed}/'
-                  '{task.total} samples'), TimeRemainingColumn(), disable=not show,
-                  transient=True) as bar:
-        task = bar.add_task('analyze', total=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
+    with _progress('analyzing', 'samples', args.quiet) as progress:
         summary = analyze(args.bag, params, out_dir=args.out, urdf=args.urdf,
                           write_bag=not args.no_bag, write_plot=not args.no_plot,
                           progress=progress)
@@ -83,25 +101,15 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _batch(args: argparse.Namespace) -> int:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from .batch import batch
 
-    show = sys.stderr.isatty() and not args.quiet
-    with Progress(TextColumn('batch'), BarColumn(), TextColumn('{task.completed}/'
-                  '{task.total} bags'), TimeElapsedColumn(), disable=not show,
-                  transient=True) as bar:
-        task = bar.add_task('batch', total=len(args.bags))
-
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
+    with _progress('batch', 'bags', args.quiet) as progress:
         result = batch(args.bags, args.params, args.out, jobs=args.jobs,
                        scheduler=args.scheduler, urdf=args.urdf, write_bag=not args.no_bag,
                        write_plot=not args.no_plot, progress=progress)
     if not args.quiet:
         where = f'on {args.scheduler}' if args.scheduler else \
-            f'with {args.jobs or os.cpu_count()} local worker(s)'
+            f'with {result.workers} local worker(s)'
         print(f'{len(result.rows)} bags: {result.analysed} analysed {where}, '
               f'{result.skipped} already done, in {result.seconds:.1f} s; '
               f'{sum(r["events"] for r in result.rows)} events')
@@ -200,14 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
         description='Read a rosbag2 (MCAP or SQLite3) with joint_states, odometry and foot '
                     'wrenches; write stability.csv, stability.mcap and stability.png.')
     analyze.add_argument('bag', type=Path, help='rosbag2 directory')
-    analyze.add_argument('--params', type=Path, required=True,
-                         help='ROS 2 parameter file (the one the node uses)')
-    analyze.add_argument('--urdf', help='URDF file (overrides robot_description_file)')
+    _analysis_options(analyze, 'ROS 2 parameter file (the one the node uses)')
     analyze.add_argument('--out', type=Path, default=Path('stability_out'),
                          help='output folder (default: %(default)s)')
-    analyze.add_argument('--no-bag', action='store_true', help='do not write stability.mcap')
-    analyze.add_argument('--no-plot', action='store_true', help='do not write stability.png')
-    analyze.add_argument('-q', '--quiet', action='store_true', help='print errors only')
     analyze.set_defaults(run=_analyze)
 
     fleet = sub.add_parser(
@@ -218,18 +221,13 @@ def build_parser() -> argparse.ArgumentParser:
                     'parameters and version are skipped; a bag that fails is a row with '
                     'its error.')
     fleet.add_argument('bags', type=Path, nargs='+', metavar='BAG', help='rosbag2 directories')
-    fleet.add_argument('--params', type=Path, required=True,
-                       help='ROS 2 parameter file (one for every bag)')
+    _analysis_options(fleet, 'ROS 2 parameter file (one for every bag)')
     fleet.add_argument('--out', type=Path, required=True, help='output folder')
     fleet.add_argument('--jobs', type=int, default=None,
                        help='local worker processes (default: the CPU count)')
     fleet.add_argument('--scheduler', metavar='ADDRESS',
                        help='Dask distributed scheduler (tcp://host:8786); bags and --out '
                             'must be on storage every worker sees')
-    fleet.add_argument('--urdf', help='URDF file (overrides robot_description_file)')
-    fleet.add_argument('--no-bag', action='store_true', help='do not write stability.mcap')
-    fleet.add_argument('--no-plot', action='store_true', help='do not write stability.png')
-    fleet.add_argument('-q', '--quiet', action='store_true', help='print errors only')
     fleet.set_defaults(run=_batch)
 
     init = sub.add_parser(
