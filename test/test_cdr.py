@@ -147,11 +147,12 @@ def test_encoders_round_trip(stamp: int, frame: str, values: list[float], count:
         assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == stamp
         out = getattr(msg, field)
         assert [out.x, out.y, out.z] == values
-    batch = encoder.many(np.array([stamp, stamp + 7]), np.array([values, values[::-1]]))
+    batch = [r.tobytes() for r in encoder.records(np.array([stamp, stamp + 7]),
+                                                  np.array([values, values[::-1]]))]
     assert encoder.head(stamp) + encoder.body(values) == encoder.triple(stamp, np.array(values))
     wrench = [*values, *values[::-1]]
-    assert encoder.head(stamp) + encoder.body(wrench) == encoder.many(
-        np.array([stamp]), np.array([wrench]))[0]
+    assert encoder.head(stamp) + encoder.body(wrench) == encoder.records(
+        np.array([stamp]), np.array([wrench]))[0].tobytes()
     assert batch == [encoder.triple(stamp, np.array(values)),
                      encoder.triple(stamp + 7, np.array(values[::-1]))]
     points = np.arange(3 * count, dtype=float).reshape(count, 3)

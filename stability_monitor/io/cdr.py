@@ -215,18 +215,12 @@ class StampedEncoder:
         return (self._header(stamp_ns) + self._pad8
                 + struct.pack('<3d', float(values[0]), float(values[1]), float(values[2])))
 
-    def many(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
-        """Many messages at once (one buffer, sliced): (n,) stamps, (n, k) values.
-
-        ``k = 3``: :meth:`triple` messages; ``k = 6``: ``WrenchStamped`` (force, torque).
-        """
-        records = self.records(stamps_ns, values)
-        buffer = records.tobytes()
-        size = records.shape[1]
-        return [buffer[k:k + size] for k in range(0, len(buffer), size)]
-
     def records(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """The messages of :meth:`many` as rows of an (n, size) uint8 array."""
+        """Many messages at once, as the rows of an (n, size) uint8 array.
+
+        (n,) stamps, (n, k) values: ``k = 3``, :meth:`triple` messages; ``k = 6``,
+        ``WrenchStamped`` (force, torque).
+        """
         n = len(stamps_ns)
         layout = self._layout('f8', values.shape[1])
         records = np.zeros(n, dtype=layout)
