@@ -8,7 +8,7 @@ from ..core import Params, RobotModel
 from ..core.criteria import Criteria
 from ..outputs import POLYGON, POLYGON_TOPIC, polygon_points, stream_values, streams
 from .cdr import StampedEncoder
-from .scene import MARKER_ARRAY, STRING, TF_MESSAGE, RobotTf, markers, string
+from .scene import MARKER_ARRAY, STRING, TF_MESSAGE, RobotTf, markers, markers_period_ns, string
 from .writer import McapWriter
 
 #: The node's default namespace: the output topics' prefix in the bag.
@@ -34,7 +34,7 @@ class OutputBag:
         self.tf = RobotTf(robot, params.world_frame)
         self.robot = robot
         self.contacts = [c.name for c in params.contacts]
-        self.markers_period = round(1e9 / params.markers_rate) if params.markers_rate else 0
+        self.markers_period = markers_period_ns(params.markers_rate)
         self._last_tf = -TF_PERIOD_NS
         self._last_markers = -self.markers_period
         self._description = False

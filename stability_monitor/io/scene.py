@@ -65,6 +65,11 @@ def _rgb(colour: str) -> tuple[float, float, float]:
     return r, g, b
 
 
+def markers_period_ns(rate: float) -> int:
+    """The period of ``~/markers`` at ``markers_rate`` [Hz] (0: off) [ns]."""
+    return round(1e9 / rate) if rate > 0 else 0
+
+
 def markers(criteria: Criteria, row: int, polygon: np.ndarray | None,
             world_frame: str) -> bytes:
     """Row ``row`` as a serialized MarkerArray: a sphere per ground point, the polygon.

@@ -61,7 +61,7 @@ from ..core.params import (
 )
 from ..io.cdr import CdrError, StampedEncoder
 from ..io.decode import InputDecoder
-from ..io.scene import markers
+from ..io.scene import markers, markers_period_ns
 from ..outputs import (
     POINT,
     POLYGON_TOPIC,
@@ -128,7 +128,7 @@ class StabilityMonitorNode(Node):
                 read_only=not runtime)
             self.declare_parameter(name, value, descriptor, ignore_override=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.markers_period_ns = self._markers_period(self.params)
+        self.markers_period_ns = markers_period_ns(self.params.markers_rate)
         self.clock = time.monotonic  # of the diagnostics (replaceable in tests)
         self.monitor: StabilityMonitor | None = None
         self.session: InputSession | None = None
@@ -397,10 +397,6 @@ class StabilityMonitorNode(Node):
         self.get_logger().info(f'~/reset: {response.message}')
         return response
 
-    @staticmethod
-    def _markers_period(params: Params) -> int:
-        return round(1e9 / params.markers_rate) if params.markers_rate > 0 else 0
-
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Runtime changes, validated by the rules of the start (the reason on refusal)."""
         flat = as_flat(self.params)
@@ -421,7 +417,7 @@ class StabilityMonitorNode(Node):
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.params = params
-        self.markers_period_ns = self._markers_period(params)
+        self.markers_period_ns = markers_period_ns(params.markers_rate)
         if self.session is not None:
             self.session.flush()
             self.session.set_params(params)
