@@ -10,10 +10,10 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
-from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from .analysis_files import FilesSpec, open_files, use_process
 from .core import (
     InputSession,
     Params,
@@ -25,9 +25,8 @@ from .core.diagnostics import summarize
 from .core.errors import ConfigError
 from .core.events import Event, EventDetector
 from .io.bag import InputBag
-from .io.output_bag import NODE_NAMESPACE, OutputBag
+from .io.output_bag import NODE_NAMESPACE
 from .io.table import ResultTable, write_events
-from .io.writer import McapWriter
 
 __all__ = ['NODE_NAMESPACE', 'AnalysisSummary', 'analyze', 'load_robot']
 
@@ -40,7 +39,8 @@ class AnalysisSummary:
         samples: Joint-state samples read (= CSV rows).
         failed: Samples that could not be processed (rows with empty fields).
         problems: Count of each reason a sample failed or was degraded.
-        table: The result table.
+        table: The whole result table, with ``keep_table`` (else None: the rows are in
+            ``stability.csv`` only).
         csv: Path of ``stability.csv``.
         events: The stability events, in start order (also in ``events.csv``).
         events_csv: Path of ``events.csv``.
@@ -49,12 +49,14 @@ class AnalysisSummary:
         seconds: Wall time of the analysis [s].
         damage: For a bag cut short (a killed recorder), where it became unreadable; the
             outputs then cover the part before it. Empty for an intact bag.
+        first_ns, last_ns: Header stamps of the first and last rows (None: no row).
+        min_margins: Each ground point's smallest finite margin [m] (None: never defined).
     """
 
     samples: int
     failed: int
     problems: Counter[str]
-    table: ResultTable
+    table: ResultTable | None
     csv: Path
     events: list[Event]
     events_csv: Path
@@ -62,6 +64,9 @@ class AnalysisSummary:
     plot: Path | None
     seconds: float
     damage: str = ''
+    first_ns: int | None = None
+    last_ns: int | None = None
+    min_margins: dict[str, float | None] = field(default_factory=dict)
 
 
 def load_robot(params: Params, urdf: str | None, bag: InputBag) -> RobotModel:
@@ -83,8 +88,13 @@ def load_robot(params: Params, urdf: str | None, bag: InputBag) -> RobotModel:
 def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None = None,
             write_bag: bool = True, write_plot: bool = True,
             progress: Callable[[int, int], None] | None = None,
-            batch_size: int = 2048) -> AnalysisSummary:
+            batch_size: int = 2048, keep_table: bool = False,
+            files_process: bool | None = None) -> AnalysisSummary:
     """Analyse a bag; write ``stability.csv``, ``events.csv`` (and ``.mcap``, ``.png``).
+
+    The files are written batch by batch as the analysis goes (memory does not grow with
+    the bag), in a second process when the machine has two cores
+    (:mod:`.analysis_files`).
 
     Args:
         bag_path: rosbag2 directory (MCAP or SQLite3).
@@ -96,63 +106,74 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         progress: Called as ``progress(done, total)`` after every batch.
         batch_size: Samples whose criteria are computed together (results do not depend
             on it).
+        keep_table: Keep the whole table in memory (:attr:`AnalysisSummary.table`).
+        files_process: Write the files in a child process (None: when two cores are
+            available and this process may start one; see
+            :func:`.analysis_files.use_process`).
 
     Raises:
         StabilityMonitorError: unreadable or truncated bag, missing topic, bad parameters
-            or URDF. Inputs that do not fit (missing joints, a wrench in an unknown frame,
-            an undecodable message) do not raise: every joint-state message still gets
-            its row (empty where undefined) and the reason is counted in ``problems``.
+            or URDF, files that cannot be written. Inputs that do not fit (missing joints,
+            a wrench in an unknown frame, an undecodable message) do not raise: every
+            joint-state message still gets its row (empty where undefined) and the reason
+            is counted in ``problems``.
     """
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     problems: Counter[str] = Counter()
     with InputBag(bag_path, params) as bag:
         robot = load_robot(params, urdf, bag)
-        monitor = StabilityMonitor(robot, params)
         total = bag.count(params.joint_states_topic)
-        table = ResultTable(monitor.contact_names, capacity=total)
-        writer = McapWriter(out_dir / 'stability.mcap') if write_bag else None
-        output = OutputBag(writer, robot, params) if writer is not None else None
-        detector = EventDetector(params.events, monitor.contact_names, monitor.support,
-                                 monitor.mass * monitor.gravity)
-        events: list[Event] = []
+        contacts = tuple(c.name for c in params.contacts)
+        # The files' process first: it starts while the monitor loads its kernels.
+        files = open_files(FilesSpec(out_dir, params, robot.urdf, contacts, total,
+                                     write_bag=write_bag, write_plot=write_plot,
+                                     title=bag_path.name),
+                           process=use_process(files_process), robot=robot)
+        try:
+            monitor = StabilityMonitor(robot, params)
+            assert monitor.contact_names == contacts
+            table = ResultTable(contacts, capacity=total) if keep_table else None
+            detector = EventDetector(params.events, contacts, monitor.support,
+                                     monitor.mass * monitor.gravity)
+            events: list[Event] = []
+            done = 0
 
-        def sink(criteria: Criteria, log_times: list[int]) -> None:
-            table.add(criteria, monitor.contact_names)
-            events.extend(detector.add(criteria))
-            problems.update(summarize(criteria, monitor.contact_names))
-            if output is not None:
-                output.write(criteria, log_times)
-            if progress is not None:
-                progress(len(table), total)
+            def sink(criteria: Criteria, log_times: list[int]) -> None:
+                nonlocal done
+                if table is not None:
+                    table.add(criteria, contacts)
+                events.extend(detector.add(criteria))
+                problems.update(summarize(criteria, contacts))
+                files.add(criteria, log_times)
+                done += len(criteria)
+                if progress is not None:
+                    progress(done, total)
 
-        def report(category: str, detail: str, level: int) -> None:
-            problems[detail if category == 'sample skipped' else f'{category}: {detail}'] += 1
+            def report(category: str, detail: str, level: int) -> None:
+                problems[detail if category == 'sample skipped' else f'{category}: {detail}'] += 1
 
-        # The node's session on the log-time axis: what the node would have done had it
-        # received the messages when they were recorded.
-        session = InputSession(monitor, sink, report=report, capacity=batch_size,
-                               keep_failed_rows=True)
-        with writer if writer is not None else nullcontext():
+            # The node's session on the log-time axis: what the node would have done had it
+            # received the messages when they were recorded.
+            session = InputSession(monitor, sink, report=report, capacity=batch_size,
+                                   keep_failed_rows=True)
             for event in bag.events():
                 if not event.feed(session):
                     problems[event.error] += 1
             session.finish()
+        except BaseException:
+            files.abort()
+            raise
         events.extend(detector.finish())
         failed = session.skipped
         damage = bag.damage
-    csv = out_dir / 'stability.csv'
-    table.write_csv(csv)
     events.sort(key=Event.order)  # one order, whatever the batches
     events_csv = out_dir / 'events.csv'
     write_events(events_csv, events)
-    plot = None
-    if write_plot and len(table):
-        from .plot import plot_analysis
-        plot = out_dir / 'stability.png'
-        plot_analysis(table, plot, title=f'{bag_path.name}', events=events)
-    return AnalysisSummary(samples=len(table), failed=failed, problems=problems, table=table,
-                           csv=csv, events=events, events_csv=events_csv,
-                           bag=writer.path if writer is not None else None, plot=plot,
-                           seconds=time.perf_counter() - started, damage=damage)
-
+    written = files.close(events)
+    return AnalysisSummary(samples=written.rows, failed=failed, problems=problems, table=table,
+                           csv=out_dir / 'stability.csv', events=events,
+                           events_csv=events_csv, bag=written.bag, plot=written.plot,
+                           seconds=time.perf_counter() - started, damage=damage,
+                           first_ns=written.first_ns, last_ns=written.last_ns,
+                           min_margins=written.min_margins)

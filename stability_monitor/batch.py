@@ -129,14 +129,14 @@ def _row(bag: str, path: Path) -> dict[str, Any]:
 
 
 def analyze_one(bag: Path, out_dir: Path, params_path: Path, key: str, urdf: str | None,
-                write_bag: bool, write_plot: bool) -> dict[str, Any]:
+                write_bag: bool, write_plot: bool, files_process: bool | None = False
+                ) -> dict[str, Any]:
     """Analyse one bag into ``out_dir``; its summary (row, events, key). Never raises.
 
     Runs in a worker (a local process or a Dask worker): everything it needs is in its
-    arguments, and everything it returns is plain data.
+    arguments, and everything it returns is plain data. ``files_process``: see
+    :func:`~stability_monitor.analyze.analyze` (the workers already use every core).
     """
-    import numpy as np
-
     from .analyze import analyze
 
     name = out_dir.name
@@ -146,22 +146,19 @@ def analyze_one(bag: Path, out_dir: Path, params_path: Path, key: str, urdf: str
     fingerprint = _bag_fingerprint(bag)
     try:
         summary = analyze(bag, load_params(params_path), out_dir=out_dir, urdf=urdf,
-                          write_bag=write_bag, write_plot=write_plot)
+                          write_bag=write_bag, write_plot=write_plot,
+                          files_process=files_process)
     except StabilityMonitorError as err:
         row['error'] = str(err)
     except Exception as err:  # a bag's failure is its row, not the batch's
         row['error'] = f'{type(err).__name__}: {err} ({_where(err)})'
     else:
-        table = summary.table
-        stamps = table.stamps_ns
         row.update(samples=summary.samples, failed=summary.failed, events=len(summary.events))
-        if len(stamps):
-            row['start'] = stamps[0] * 1e-9
-            row['duration'] = (stamps[-1] - stamps[0]) * 1e-9
+        if summary.first_ns is not None and summary.last_ns is not None:
+            row['start'] = summary.first_ns * 1e-9
+            row['duration'] = (summary.last_ns - summary.first_ns) * 1e-9
         for point in POINTS:
-            column = table.column(f'{point.csv}_margin')
-            finite = column[np.isfinite(column)]
-            row[f'min_{point.name}_margin'] = float(finite.min()) if finite.size else None
+            row[f'min_{point.name}_margin'] = summary.min_margins[point.name]
         for event in summary.events:
             row[f'{event.kind}_events'] += 1
         events = [_event_record(name, event) for event in summary.events]
@@ -307,7 +304,9 @@ def batch(bags: Sequence[Path], params_path: Path, out: Path, *, jobs: int | Non
     skipped = len(results)
     if progress is not None:
         progress(skipped, len(bags))
-    args = (params_path, key, urdf, write_bag, write_plot)
+    # One bag at a time in this process: its files in a second process (two cores).
+    files_process = None if workers == 1 and not scheduler else False
+    args = (params_path, key, urdf, write_bag, write_plot, files_process)
     runs = _dask(todo, args, scheduler) if scheduler else _local(todo, args, workers)
     for (bag, folder), result, error in runs:
         if result is None:

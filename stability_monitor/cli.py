@@ -55,7 +55,7 @@ def events_table(summary: AnalysisSummary) -> list[str]:
     events = summary.events
     if not events:
         return ['no stability event']
-    first = int(summary.table.stamps_ns[0])
+    first = summary.first_ns or 0
     lines = [f'{len(events)} stability event{"s" * (len(events) != 1)}:',
              f'  {"t [s]":>9} {"duration":>9}  {"kind":<22} {"worst":>12}  about']
     for e in events[:EVENTS_SHOWN]:
@@ -86,8 +86,8 @@ def _analyze(args: argparse.Namespace) -> int:
             if path is not None:
                 print(f'wrote {path}')
     if summary.damage:
-        end = f' (up to t = {summary.table.stamps_ns[-1] * 1e-9:.3f} s)' if summary.samples \
-            else ''
+        end = (f' (up to t = {summary.last_ns * 1e-9:.3f} s)' if summary.last_ns is not None
+               else '')
         print(f'{PROG} analyze: error: bag {args.bag} is damaged: {summary.damage}; the '
               f'outputs cover the {summary.samples} joint_states samples before it{end}',
               file=sys.stderr)

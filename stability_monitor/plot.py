@@ -1,4 +1,7 @@
-"""The analysis figure: where the points went, how much margin was left, and Hdot_G."""
+"""The analysis figure: where the points went, how much margin was left, and Hdot_G.
+
+Drawn from a :class:`~stability_monitor.figure.FigureData`, gathered during the analysis.
+"""
 
 from __future__ import annotations
 
@@ -13,68 +16,17 @@ import numpy as np
 from matplotlib.patches import Polygon
 
 from .core.events import KINDS, Event
-from .io.table import ResultTable
+from .figure import FAR_OUTSIDE_M, MARGIN_FLOOR_MM, FigureData, envelope
 from .quantities import POINTS, by_name
 
-#: Points whose leaving the polygon shades the margins plot (the robot tips).
-UNSTABLE_WHEN_OUTSIDE = ('zram', 'fri')
+__all__ = ['envelope', 'plot_analysis']
 
 
-#: Trajectory samples further outside the polygon than this [m] are left out of the top view.
-FAR_OUTSIDE_M = 0.25
-
-#: Margins below this [mm] are drawn at it (an FRI far outside would flatten the plot).
-MARGIN_FLOOR_MM = 300.0
-
-
-#: A time series longer than this many buckets is drawn as its min/max envelope.
-ENVELOPE_BUCKETS = 2000
-
-
-def envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """``(t, y)`` reduced to each bucket's minimum and maximum, in their order.
-
-    A long bag has far more samples than the figure has pixels: drawing each bucket's
-    extremes keeps every spike and every gap (a bucket without a value stays a gap) at a
-    fraction of matplotlib's time and memory.
-    """
-    n = len(t)
-    size = -(-n // buckets)
-    if size <= 2:
-        return t, y
-    m = -(-n // size)
-    values = np.full(m * size, np.nan)
-    values[:n] = y
-    values = values.reshape(m, size)
-    times = np.full(m * size, np.nan)
-    times[:n] = t
-    times = times.reshape(m, size)
-    empty = np.isnan(values).all(axis=1)
-    filled = np.where(np.isnan(values), np.inf, values)
-    low = filled.argmin(axis=1)
-    high = np.where(np.isnan(values), -np.inf, values).argmax(axis=1)
-    first, second = np.minimum(low, high), np.maximum(low, high)
-    rows = np.arange(m)
-    out_t = np.column_stack([times[rows, first], times[rows, second]]).ravel()
-    out_y = np.column_stack([values[rows, first], values[rows, second]]).ravel()
-    out_y[np.repeat(empty, 2)] = np.nan
-    return out_t, out_y
-
-
-def _unstable_spans(t: np.ndarray, unstable: np.ndarray) -> list[tuple[float, float]]:
-    spans = []
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], unstable.astype(int), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        spans.append((float(t[start]), float(t[min(stop, len(t) - 1)])))
-    return spans
-
-
-def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) -> None:
+def _external_and_friction(axis: plt.Axes, data: FigureData) -> None:
     """External force magnitude (a push is a spike) and each contact's friction margin."""
-    force = np.linalg.norm(np.column_stack([table.column(f'ext_force_{a}') for a in 'xyz']),
-                           axis=1)
-    axis.plot(*envelope(t, force), color='#8c564b', linewidth=1.0, label='|external force| [N]')
+    axis.plot(*data.series['force'].points(), color='#8c564b', linewidth=1.0,
+              label='|external force| [N]')
+    force = data.sample('force')
     finite = force[np.isfinite(force)]
     if len(finite):  # an impact (a fall) would flatten the rest
         axis.set_ylim(0.0, max(1.25 * float(np.percentile(finite, 99.0)), 10.0))
@@ -85,10 +37,10 @@ def _external_and_friction(axis: plt.Axes, table: ResultTable, t: np.ndarray) ->
     axis.grid(alpha=0.3)
     friction = axis.twinx()
     styles = iter(('-', '--', ':', '-.'))
-    for contact in table.contacts:
-        margin = table.column(f'friction_{contact}_margin')
-        if np.isfinite(margin).any():
-            friction.plot(*envelope(t, margin), next(styles, '-'), color='#17becf', linewidth=0.9,
+    for contact in data.contacts:
+        margin = data.series[f'friction_{contact}']
+        if margin.finite():
+            friction.plot(*margin.points(), next(styles, '-'), color='#17becf', linewidth=0.9,
                           label=f'{contact} friction margin')
     friction.axhline(0.0, color='#17becf', linewidth=0.6)
     friction.set_ylim(-0.5, None)
@@ -105,14 +57,12 @@ EVENT_COLOURS = {'fall': '#000000', 'zmp_cop_disagree': by_name('zmp').colour,
                  **{f'{p}_outside': by_name(p).colour for p in ('fri', 'capture_point', 'zram')}}
 
 
-def _timeline(axis: plt.Axes, table: ResultTable, t: np.ndarray, start_ns: int,
+def _timeline(axis: plt.Axes, data: FigureData, start_ns: int,
               events: Sequence[Event]) -> None:
     """One lane per contact (in contact: a bar) and per kind of event found (its spans)."""
     lanes: list[str] = []
-    active = table.active
-    for contact in table.contacts:
-        inside = np.array([contact in a.split('+') for a in active], dtype=bool)
-        for begin, end in _unstable_spans(t, inside):
+    for contact in data.contacts:
+        for begin, end in data.in_contact[contact].spans():
             axis.broken_barh([(begin, max(end - begin, 1e-3))], (len(lanes) - 0.35, 0.7),
                              color='#9a9a9a')
         lanes.append(f'{contact} in contact')
@@ -131,7 +81,7 @@ def _timeline(axis: plt.Axes, table: ResultTable, t: np.ndarray, start_ns: int,
     axis.grid(alpha=0.3, axis='x')
 
 
-def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
+def plot_analysis(data: FigureData, path: Path, *, title: str = '',
                   events: Sequence[Event] = ()) -> None:
     """Draw the figure into ``path`` (PNG).
 
@@ -141,9 +91,9 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     shaded; Hdot_G from the model and from the wrenches; the estimated external force and
     each contact's friction margin.
     """
-    stamps = table.stamps_ns
-    t = (stamps - stamps[0]) * 1e-9
-    lanes = len(table.contacts) + len({(e.kind, e.contact) for e in events})
+    if data.first_ns is None:
+        raise ValueError('no row to draw')
+    lanes = len(data.contacts) + len({(e.kind, e.contact) for e in events})
     height = 12 + 0.15 * lanes
     # Fixed margins [inches]: matplotlib's constrained layout took a third of the drawing.
     fig = plt.figure(figsize=(15, height))
@@ -156,25 +106,22 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     margins = fig.add_subplot(grid[1, 1], sharex=timeline)
     rate = fig.add_subplot(grid[2, 1], sharex=timeline)
     external = fig.add_subplot(grid[3, 1], sharex=timeline)
-    _timeline(timeline, table, t, int(stamps[0]), events)
+    _timeline(timeline, data, data.first_ns, events)
 
-    for _, polygon in table.polygons:
+    for _, polygon in data.polygons:
         top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',
                               edgecolor='#9a9a9a', linewidth=0.6, alpha=0.35))
     for point in POINTS:
-        prefix, label, colour = point.csv, point.label, point.colour
-        x, y = table.column(f'{prefix}_x').copy(), table.column(f'{prefix}_y').copy()
-        # Break the line where the point is far outside (a fall): no jumps across the view.
-        far = ~(table.column(f'{prefix}_margin') >= -FAR_OUTSIDE_M)  # NaN: no polygon
-        x[far] = np.nan
-        y[far] = np.nan
-        if np.isfinite(x).any():
-            top.plot(x, y, color=colour, linewidth=1.0, label=label)
-            finite = np.flatnonzero(np.isfinite(x))
-            top.plot(x[finite[-1]], y[finite[-1]], 'o', color=colour, markersize=5)
+        label, colour = point.label, point.colour
+        # The line breaks where the point is far outside (a fall): no jumps across the view.
+        last = data.last_point.get(point.name)
+        if last is not None:
+            path_xy = data.path(point.name)
+            top.plot(path_xy[:, 0], path_xy[:, 1], color=colour, linewidth=1.0, label=label)
+            top.plot(*last, 'o', color=colour, markersize=5)
     # Frame the view on the feet: points far outside (a fall) run off the edge.
-    if table.polygons:
-        corners = np.vstack([p for _, p in table.polygons])
+    if data.polygons:
+        corners = np.vstack([p for _, p in data.polygons])
         low, high = corners.min(axis=0) - 0.35, corners.max(axis=0) + 0.35
         top.set_xlim(low[0], high[0])
         top.set_ylim(low[1], high[1])
@@ -190,16 +137,12 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
                  ha='center', va='center', color='#d62728')
     top.grid(alpha=0.3)
 
-    unstable = np.zeros(len(t), dtype=bool)
     floor = -MARGIN_FLOOR_MM
     for point in POINTS:
-        margin = table.column(f'{point.csv}_margin')
-        if np.isfinite(margin).any():
-            margins.plot(*envelope(t, np.maximum(margin * 1000.0, floor)), color=point.colour,
-                         linewidth=1.0, label=point.label)
-        if point.name in UNSTABLE_WHEN_OUTSIDE:
-            unstable |= np.nan_to_num(margin, nan=1.0) < 0.0
-    for start, stop in _unstable_spans(t, unstable):
+        margin = data.series[f'margin_{point.name}']
+        if margin.finite():
+            margins.plot(*margin.points(), color=point.colour, linewidth=1.0, label=point.label)
+    for start, stop in data.unstable.spans():
         margins.axvspan(start, stop, color='#d62728', alpha=0.12, linewidth=0)
     margins.axhline(0.0, color='k', linewidth=0.8)
     margins.set_ylim(floor * 1.05, None)
@@ -210,12 +153,11 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     margins.grid(alpha=0.3)
 
     for axis, style in (('x', '-'), ('y', '--')):
-        rate.plot(*envelope(t, table.column(f'hgdot_{axis}')), style, color='#ff7f0e',
+        rate.plot(*data.series[f'hgdot_{axis}'].points(), style, color='#ff7f0e',
                   linewidth=1.0, label=f'model Hdot_G {axis}')
-        rate.plot(*envelope(t, table.column(f'hgdot_meas_{axis}')), style, color='#1f77b4',
+        rate.plot(*data.series[f'hgdot_meas_{axis}'].points(), style, color='#1f77b4',
                   linewidth=1.0, alpha=0.8, label=f'measured Hdot_G {axis} (Eq. 5)')
-    both = np.concatenate([table.column('hgdot_x'), table.column('hgdot_y'),
-                           table.column('hgdot_meas_x'), table.column('hgdot_meas_y')])
+    both = data.sample('hgdot')
     both = both[np.isfinite(both)]
     if len(both):
         low, high = np.percentile(both, [0.5, 99.5])
@@ -226,7 +168,7 @@ def plot_analysis(table: ResultTable, path: Path, *, title: str = '',
     rate.legend(loc='best', fontsize=8, ncol=2)
     rate.grid(alpha=0.3)
 
-    _external_and_friction(external, table, t)
+    _external_and_friction(external, data)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)

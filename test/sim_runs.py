@@ -69,8 +69,8 @@ def simulate(folder: Path, scenario: str, *, timing: Timing | None = None,
                                      hand_force=hand_force),
                        folder / 'bag', params, storage=storage, duration=duration,
                        timing=timing)
-    summary = analyze(folder / 'bag', params, out_dir=folder / 'out', write_bag=False,
-                      write_plot=False)
+    summary = analyze(folder / 'bag', params, out_dir=folder / 'out', keep_table=True,
+                      write_bag=False, write_plot=False)
     with summary.csv.open() as stream:
         rows = list(csv.DictReader(stream))
     return Run(recording, rows, folder / 'bag', summary)

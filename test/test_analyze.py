@@ -16,9 +16,11 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from helpers import PARAMS, URDF, configuration, place_frame, standing_joints
+from stability_monitor.analysis_files import FilesProcess
 from stability_monitor.analyze import analyze
 from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
+from stability_monitor.core.errors import StabilityMonitorError
 from stability_monitor.io import messages
 from stability_monitor.io.bag import JOINT_STATE, ODOMETRY, TYPESTORE, WRENCH_STAMPED
 from stability_monitor.io.writer import McapWriter
@@ -138,6 +140,71 @@ def test_results_do_not_depend_on_the_batch_size(standing_bag: Path, tmp_path: P
     many = analyze(standing_bag, params, out_dir=tmp_path / 'many', batch_size=97,
                    write_bag=False, write_plot=False)
     assert one.csv.read_text() == many.csv.read_text()
+
+
+def test_the_files_do_not_depend_on_the_process_that_writes_them(standing_bag: Path,
+                                                                 tmp_path: Path) -> None:
+    """Written in a child process while the analysis goes on, or in this one: the same
+    bytes in every file, the same summary."""
+    params = load_params(PARAMS)
+    here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
+                   batch_size=64)
+    child = analyze(standing_bag, params, out_dir=tmp_path / 'child', files_process=True,
+                    batch_size=64)
+    for name in ('stability.csv', 'events.csv', 'stability.mcap', 'stability.png'):
+        assert (tmp_path / 'here' / name).read_bytes() == \
+            (tmp_path / 'child' / name).read_bytes(), name
+    assert (here.samples, here.first_ns, here.last_ns, here.min_margins) == \
+        (child.samples, child.first_ns, child.last_ns, child.min_margins)
+    assert here.first_ns == 10_000_000_000
+    assert here.last_ns == 10_000_000_000 + (SAMPLES - 1) * 1_000_000
+    assert here.table is None  # not kept unless asked
+    with here.csv.open() as stream:
+        margins = np.array([float(r['cop_margin']) for r in csv.DictReader(stream)])
+    assert here.min_margins['cop'] == pytest.approx(margins.min(), rel=1e-8)
+
+
+def test_files_that_cannot_be_written_are_an_error(standing_bag: Path, tmp_path: Path) -> None:
+    params = load_params(PARAMS)
+    for process in (False, True):
+        out = tmp_path / str(process)
+        (out / 'stability.csv').mkdir(parents=True)  # a folder where the file goes
+        with pytest.raises(StabilityMonitorError, match='cannot write the analysis files: '
+                           r'\[Errno 21\] Is a directory'):
+            analyze(standing_bag, params, out_dir=out, files_process=process)
+
+
+def test_a_dead_files_process_is_an_error(standing_bag: Path, tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The process writing the files is killed mid-analysis: analyze says so."""
+    add = FilesProcess.add
+
+    def kill_then_add(self: FilesProcess, *args: object) -> None:
+        self._process.kill()
+        self._process.wait()
+        add(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(FilesProcess, 'add', kill_then_add)
+    with pytest.raises(StabilityMonitorError, match='the process writing the files died'):
+        analyze(standing_bag, load_params(PARAMS), out_dir=tmp_path, files_process=True,
+                batch_size=50)
+
+
+def test_a_script_without_a_main_guard_can_analyze(standing_bag: Path, tmp_path: Path) -> None:
+    """The files' process is a fresh interpreter, not multiprocessing's spawn (which would
+    run this script again in the child)."""
+    script = tmp_path / 'script.py'
+    script.write_text(
+        'from pathlib import Path\n'
+        'from stability_monitor.analyze import analyze\n'
+        'from stability_monitor.core import load_params\n'
+        f'summary = analyze(Path({str(standing_bag)!r}), load_params(Path({str(PARAMS)!r})), '
+        f'out_dir=Path({str(tmp_path / "out")!r}), files_process=True)\n'
+        'print("rows", summary.samples)\n')
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ['rows', str(SAMPLES)]
 
 
 def test_sqlite_bag_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

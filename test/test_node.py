@@ -179,7 +179,7 @@ def test_live_events_equal_analyze(recorded, full_rate_run) -> None:
                                          ).status if status.name.endswith(': balance')]
     values = {kv.key: kv.value for kv in balance[-1].values}
     wait = round(load_params(PARAMS).events.min_duration * 1e9)
-    ended = [e for e in summary.events if e.end_ns + wait <= summary.table.stamps_ns[-1]]
+    ended = [e for e in summary.events if e.end_ns + wait <= summary.last_ns]
     print('analyze:', *(e.describe() for e in summary.events), sep='\n  ')
     print('node:', values)
     assert ended

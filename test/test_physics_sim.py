@@ -69,7 +69,8 @@ def test_a_hand_push_does_not_move_the_model_zmp_or_the_fri(hand: Run,
     assert np.isfinite(zmp).all()
     assert np.isfinite(fri).all()
     ignored = analyze(hand.bag, load_params(PARAMS), out_dir=tmp_path / 'no_hand',
-                      write_bag=False, write_plot=False).table
+                      write_bag=False, write_plot=False, keep_table=True).table
+    assert ignored is not None
     zmp_ignoring = np.linalg.norm(np.column_stack([ignored.column('zmp_x'),
                                                    ignored.column('zmp_y')])[pushed]
                                   - stance_cop, axis=1)
@@ -107,8 +108,9 @@ def test_a_stale_hand_wrench_costs_only_what_needs_it(hand: Run, tmp_path: Path)
     stale = tmp_path / 'stale'
     _without(hand.bag, stale, '/right_hand/wrench', start, start + 200 * MS)
     summary = analyze(stale, _with_hand(), out_dir=tmp_path / 'out', write_bag=False,
-                      write_plot=False)
+                      write_plot=False, keep_table=True)
     table = summary.table
+    assert table is not None
     t = table.stamps_ns
     silent = (t > start + 25 * MS) & (t < start + 200 * MS)  # beyond wrench_timeout (20 ms)
     assert silent.sum() > 150
@@ -139,6 +141,7 @@ def test_each_contact_cop_lies_on_its_own_sole(tmp_path: Path) -> None:
         assert np.nanmax(error) <= 1e-3, point
     # What the old projection to the ground plane would have given: the force's slope.
     table = run.summary.table
+    assert table is not None
     slope = np.hypot(truth['ground_force'][:, 0], truth['ground_force'][:, 1]) \
         / truth['ground_force'][:, 2]
     assert np.max(0.15 * slope) > 2e-3  # the error avoided, at its largest

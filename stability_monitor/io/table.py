@@ -20,8 +20,62 @@ def csv_columns(contacts: Sequence[str], quantities: Sequence[Quantity] = QUANTI
     """Every column of the table, ``t`` and ``contacts`` first."""
     return ('t', 'contacts', *(c for q in quantities for c in q.columns(contacts)))
 
+
+def table_rows(criteria: Criteria, contact_names: Sequence[str],
+               quantities: Sequence[Quantity] = QUANTITIES) -> tuple[np.ndarray, list[str]]:
+    """A batch's numeric columns ``(n, columns - 2)`` and its ``contacts`` column (``a+b``)."""
+    n = len(criteria)
+    blocks = []
+    for quantity in quantities:
+        keep = quantity.csv_values()
+        if keep:
+            blocks.append(values(criteria, quantity)[..., keep].reshape(n, -1))
+    rows = np.concatenate(blocks, axis=1) if blocks else np.empty((n, 0))
+    active = ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)
+              for row in criteria.active.tolist()]
+    return rows, active
+
+
+class CsvWriter:
+    """Write ``stability.csv`` batch by batch; undefined values are empty fields.
+
+    Args:
+        path: The file (written from its header on).
+        columns: Every column, ``t`` and ``contacts`` first (:func:`csv_columns`).
+    """
+
+    def __init__(self, path: Path, columns: Sequence[str]) -> None:
+        self.path = path
+        self._level = columns.index('level') - 2 if 'level' in columns else None
+        self._format = ','.join(['%.9g'] * (len(columns) - 2))
+        self._stream = path.open('w')
+        self._stream.write(','.join(columns) + '\n')
+
+    def write(self, stamps: Sequence[int], active: Sequence[str], rows: np.ndarray) -> None:
+        """Append rows: header stamps [ns], ``contacts`` column, numeric columns.
+
+        Block by block: the rows as Python floats (which ``%`` formats) take four times the
+        matrix's memory.
+        """
+        level, numeric = self._level, self._format
+        for start in range(0, len(rows), _BLOCK):
+            lines = []
+            for stamp, contacts, row in zip(stamps[start:start + _BLOCK],
+                                            active[start:start + _BLOCK],
+                                            rows[start:start + _BLOCK].tolist(), strict=True):
+                if level is not None:
+                    row[level] = int(row[level])
+                lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},'
+                             f'{contacts},' + numeric % tuple(row))
+            self._stream.write('\n'.join(lines).replace('nan', '') + '\n')
+
+    def close(self) -> None:
+        """Close the file."""
+        self._stream.close()
+
+
 class ResultTable:
-    """Collect results into a float matrix and write them as CSV.
+    """Collect results into a float matrix (for callers that keep a whole analysis).
 
     Args:
         contacts: Contact names, for the per-contact columns.
@@ -37,10 +91,6 @@ class ResultTable:
         self._values = np.full((max(capacity, 1), len(self.columns) - 2), np.nan)
         self._stamps: list[int] = []
         self._active: list[str] = []
-        #: Support polygons kept for plotting: ``(stamp_ns, (H, 2) array)``, one when the
-        #: contact set changes and at most one every ``polygon_period_ns`` otherwise.
-        self.polygons: list[tuple[int, np.ndarray]] = []
-        self.polygon_period_ns = 250_000_000
 
     def __len__(self) -> int:
         return len(self._stamps)
@@ -66,60 +116,32 @@ class ResultTable:
 
     def add(self, criteria: Criteria, contact_names: tuple[str, ...]) -> None:
         """Append the rows of a batch of criteria."""
-        n = len(criteria)
+        self.add_rows(criteria.stamp_ns.tolist(), *table_rows(criteria, contact_names,
+                                                             self.quantities))
+
+    def add_rows(self, stamps: list[int], rows: np.ndarray, active: list[str]) -> None:
+        """Append rows made by :func:`table_rows`."""
+        n = len(stamps)
         start = len(self._stamps)
         if start + n > len(self._values):
             grown = np.full((max(2 * len(self._values), start + n), self._values.shape[1]),
                             np.nan)
             grown[:start] = self._values[:start]
             self._values = grown
-        rows = self._values[start:start + n]
-        column = 0
-        for quantity in self.quantities:
-            keep = quantity.csv_values()
-            if not keep:
-                continue
-            block = values(criteria, quantity)
-            block = block[..., keep].reshape(n, -1)
-            rows[:, column:column + block.shape[1]] = block
-            column += block.shape[1]
-        active = ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)
-                  for row in criteria.active.tolist()]
-        for i in range(n):
-            stamp = int(criteria.stamp_ns[i])
-            count = int(criteria.polygon_count[i])
-            if count and (not self.polygons or (self._active and active[i] != self._active[-1])
-                          or stamp - self.polygons[-1][0] >= self.polygon_period_ns):
-                self.polygons.append((stamp, criteria.polygon[i, :count].copy()))
-            self._stamps.append(stamp)
-            self._active.append(active[i])
+        self._values[start:start + n] = rows
+        self._stamps.extend(stamps)
+        self._active.extend(active)
 
     def write_csv(self, path: Path) -> None:
-        """Write the table; undefined values are empty fields.
-
-        Block by block: the rows as Python floats (which ``%`` formats) take four times the
-        matrix's memory, so a whole long bag's at once would be the peak of ``analyze``.
-        """
-        level = self.columns.index('level') - 2 if 'level' in self.columns else None
-        numeric = ','.join(['%.9g'] * (len(self.columns) - 2))
-        values = self.values
-        with path.open('w') as stream:
-            stream.write(','.join(self.columns) + '\n')
-            for start in range(0, len(values), _BLOCK):
-                lines = []
-                stamps = self._stamps[start:start + _BLOCK]
-                active = self._active[start:start + _BLOCK]
-                for stamp, contacts, row in zip(stamps, active,
-                                                values[start:start + _BLOCK].tolist(),
-                                                strict=True):
-                    if level is not None:
-                        row[level] = int(row[level])
-                    lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},'
-                                 f'{contacts},' + numeric % tuple(row))
-                stream.write('\n'.join(lines).replace('nan', '') + '\n')
+        """Write the table as ``stability.csv``."""
+        writer = CsvWriter(path, self.columns)
+        try:
+            writer.write(self._stamps, self._active, self.values)
+        finally:
+            writer.close()
 
 
-#: Rows formatted at once by :meth:`ResultTable.write_csv`.
+#: Rows formatted at once by :meth:`CsvWriter.write`.
 _BLOCK = 4096
 
 

@@ -1,0 +1,334 @@
+"""The files of an analysis, written batch by batch: ``stability.csv``, ``.mcap``, ``.png``.
+
+:class:`AnalysisFiles` takes each batch of criteria as the session hands it over and
+writes its CSV rows and output-bag messages at once, and keeps what the figure needs
+(:class:`~stability_monitor.figure.FigureData`): nothing grows with the bag's length. The
+figure is drawn at :meth:`AnalysisFiles.close`.
+
+:class:`FilesProcess` does the same in a child process, so that on a machine with two
+cores the files are written while the next batches are measured: the criteria of each
+batch go through a pipe (pickled, about 1.2 kB a row), and the child sends back what
+:meth:`~AnalysisFiles.close` returns or the error that stopped it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import traceback
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .core.criteria import Criteria
+from .core.errors import StabilityMonitorError
+from .core.events import Event
+from .core.params import Params
+from .figure import FigureData
+from .io.table import CsvWriter, csv_columns, table_rows
+from .quantities import POINTS
+
+__all__ = ['AnalysisFiles', 'FilesError', 'FilesProcess', 'FilesSpec', 'FilesSummary',
+           'open_files', 'use_process']
+
+
+@dataclass
+class FilesSummary:
+    """What the files hold.
+
+    Attributes:
+        rows: CSV rows.
+        first_ns, last_ns: Header stamps of the first and last rows (None: no row).
+        min_margins: Each ground point's smallest finite margin [m] (None: never defined).
+        bag: Path of ``stability.mcap``, or None.
+        plot: Path of ``stability.png``, or None.
+    """
+
+    rows: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    min_margins: dict[str, float | None] = field(default_factory=dict)
+    bag: Path | None = None
+    plot: Path | None = None
+
+
+@dataclass(frozen=True)
+class FilesSpec:
+    """What a :class:`AnalysisFiles` is made from (picklable, for the child process).
+
+    Attributes:
+        out_dir: Output folder (exists).
+        params: Monitor parameters.
+        urdf: The robot's URDF text (for the output bag's ``/tf`` and description).
+        contacts: Contact names, in the monitor's order.
+        expected_rows: Rows at most (the bag's joint-state messages): the figure's buckets.
+        write_bag: Write ``stability.mcap``.
+        write_plot: Write ``stability.png``.
+        title: The figure's title.
+    """
+
+    out_dir: Path
+    params: Params
+    urdf: str
+    contacts: tuple[str, ...]
+    expected_rows: int
+    write_bag: bool = True
+    write_plot: bool = True
+    title: str = ''
+
+
+class FilesError(StabilityMonitorError):
+    """The analysis files cannot be written (a full disk, a folder in the way)."""
+
+
+@contextlib.contextmanager
+def _writing() -> Iterator[None]:
+    try:
+        yield
+    except OSError as err:
+        raise FilesError(f'cannot write the analysis files: {err}') from err
+
+
+class AnalysisFiles:
+    """Write an analysis's files as its batches come (in this process).
+
+    Raises:
+        FilesError: a file cannot be written.
+        StabilityMonitorError: the output bag cannot be made (a bad URDF).
+    """
+
+    def __init__(self, spec: FilesSpec, robot: Any = None) -> None:
+        with _writing():
+            self._open(spec, robot)
+
+    def _open(self, spec: FilesSpec, robot: Any) -> None:
+        self.spec = spec
+        self.columns = csv_columns(spec.contacts)
+        self.csv = CsvWriter(spec.out_dir / 'stability.csv', self.columns)
+        self.figure = (FigureData(spec.contacts, self.columns, spec.expected_rows)
+                       if spec.write_plot else None)
+        self.summary = FilesSummary(min_margins={p.name: None for p in POINTS})
+        self._margin_columns = [self.columns.index(f'{p.csv}_margin') - 2 for p in POINTS]
+        self.writer = None
+        self.output = None
+        if spec.write_bag:
+            from .io.output_bag import OutputBag
+            from .io.writer import McapWriter
+
+            if robot is None:
+                from .core import RobotModel
+
+                with contextlib.redirect_stderr(io.StringIO()):  # its warnings were shown
+                    robot = RobotModel(spec.urdf)
+            self.writer = McapWriter(spec.out_dir / 'stability.mcap')
+            self.writer.__enter__()
+            self.output = OutputBag(self.writer, robot, spec.params)
+            self.summary.bag = self.writer.path
+
+    def add(self, criteria: Criteria, log_times: list[int]) -> None:
+        """A batch of rows and the log time of each row's joint state."""
+        with _writing():
+            self._add(criteria, log_times)
+
+    def _add(self, criteria: Criteria, log_times: list[int]) -> None:
+        n = len(criteria)
+        if not n:
+            return
+        rows, active = table_rows(criteria, self.spec.contacts)
+        stamps = criteria.stamp_ns.tolist()
+        self.csv.write(stamps, active, rows)
+        summary = self.summary
+        if summary.first_ns is None:
+            summary.first_ns = stamps[0]
+        summary.last_ns = stamps[-1]
+        summary.rows += n
+        for point, index in zip(POINTS, self._margin_columns, strict=True):
+            column = rows[:, index]
+            finite = column[np.isfinite(column)]
+            if finite.size:
+                low = float(finite.min())
+                known = summary.min_margins[point.name]
+                summary.min_margins[point.name] = low if known is None else min(known, low)
+        if self.figure is not None:
+            self.figure.add(criteria, rows, active)
+        if self.output is not None:
+            self.output.write(criteria, log_times)
+
+    def close(self, events: Sequence[Event]) -> FilesSummary:
+        """Finish the files; draw the figure (with ``events``) if there is a row."""
+        with _writing():
+            self.abort()
+            if self.figure is not None and self.summary.rows:
+                from .plot import plot_analysis
+
+                plot = self.spec.out_dir / 'stability.png'
+                plot_analysis(self.figure, plot, title=self.spec.title, events=events)
+                self.summary.plot = plot
+        return self.summary
+
+    def abort(self) -> None:
+        """Close the files as they are (after an error: no figure)."""
+        self.csv.close()
+        if self.writer is not None:
+            writer, self.writer = self.writer, None
+            writer.__exit__(None, None, None)
+
+
+def _serve(inbox: Connection, outbox: Connection) -> None:
+    """The child process: a :class:`FilesSpec`, then :class:`AnalysisFiles` fed from ``inbox``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
+    files: AnalysisFiles | None = None
+    error = ''
+    try:
+        files = AnalysisFiles(inbox.recv())
+    except EOFError:
+        return
+    except Exception as err:
+        error = _describe(err)
+    while True:
+        try:
+            message = inbox.recv()
+        except EOFError:  # the analysis died: leave the files as they are
+            if files is not None:
+                files.abort()
+            return
+        kind = message[0]
+        if kind == 'add':
+            if not error and files is not None:
+                try:
+                    files.add(message[1], message[2])
+                except Exception as err:
+                    error = _describe(err)
+                    files.abort()
+            continue
+        result: Any = None
+        if files is not None and not error:
+            try:
+                result = files.close(message[1]) if kind == 'close' else files.abort()
+            except Exception as err:
+                error = _describe(err)
+        outbox.send(('error', error) if error else ('done', result))
+        return
+
+
+def _describe(err: Exception) -> str:
+    if isinstance(err, FilesError):
+        return str(err).removeprefix('cannot write the analysis files: ')
+    if isinstance(err, StabilityMonitorError):
+        return str(err)
+    where = traceback.extract_tb(err.__traceback__)[-1]
+    return f'{type(err).__name__}: {err} ({Path(where.filename).name}:{where.lineno})'
+
+
+#: The child's command: this module's :func:`_serve` on two pipe descriptors.
+_CHILD = ('import sys; from multiprocessing.connection import Connection; '
+          'from stability_monitor.analysis_files import _serve; '
+          '_serve(Connection(int(sys.argv[1]), writable=False), '
+          'Connection(int(sys.argv[2]), readable=False))')
+
+
+class FilesProcess:
+    """:class:`AnalysisFiles` in a child process (same methods).
+
+    The child is a fresh interpreter (``python -c``) talking over two pipes, not a
+    ``multiprocessing`` process: that would import the caller's main module again, and a
+    script calling :func:`~stability_monitor.analyze.analyze` without an
+    ``if __name__ == '__main__'`` guard would then start analyses recursively.
+
+    Raises:
+        FilesError: from :meth:`close`, when the child could not write the files (its
+            error), or died.
+    """
+
+    def __init__(self, spec: FilesSpec) -> None:
+        to_child, inbox = os.pipe()
+        outbox, from_child = os.pipe()
+        package_root = str(Path(__file__).resolve().parent.parent)
+        env = dict(os.environ)
+        env['PYTHONPATH'] = os.pathsep.join(
+            p for p in (package_root, env.get('PYTHONPATH', '')) if p)
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, '-c', _CHILD, str(to_child), str(from_child)],
+                pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL, env=env)
+        finally:
+            os.close(to_child)
+            os.close(from_child)
+        self._outbox = Connection(inbox, readable=False)
+        self._inbox = Connection(outbox, writable=False)
+        self._failed = ''
+        self._send(spec)
+
+    def _send(self, message: Any) -> None:
+        if self._failed:
+            return
+        try:
+            self._outbox.send(message)
+        except OSError as err:  # BrokenPipeError: the child died
+            self._failed = f'the process writing the files died ({err})'
+
+    def add(self, criteria: Criteria, log_times: list[int]) -> None:
+        """Hand a batch to the child (blocks while the child is a pipe's worth behind)."""
+        self._send(('add', criteria, log_times))
+
+    def close(self, events: Sequence[Event]) -> FilesSummary:
+        """Finish the files in the child; its summary."""
+        summary: FilesSummary = self._finish(('close', list(events)))
+        return summary
+
+    def abort(self) -> None:
+        """Stop the child, leaving the files as they are."""
+        with contextlib.suppress(StabilityMonitorError):
+            self._finish(('abort',))
+
+    def _finish(self, message: tuple[Any, ...]) -> Any:
+        value = None
+        self._send(message)
+        try:
+            if not self._failed:
+                kind, value = self._inbox.recv()
+                if kind == 'error':
+                    self._failed = value
+        except (EOFError, OSError) as err:
+            self._failed = f'the process writing the files died ({err or type(err).__name__})'
+        finally:
+            self._outbox.close()
+            self._inbox.close()
+            try:
+                self._process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self._process.kill()
+                self._process.wait()
+        if self._failed:
+            if self._process.returncode:
+                self._failed += f' (exit code {self._process.returncode})'
+            raise FilesError(f'cannot write the analysis files: {self._failed}')
+        return value
+
+
+def use_process(requested: bool | None) -> bool:
+    """Whether to write the files in a child process.
+
+    None (automatic): when the machine has two cores or more and this process may start
+    one (a daemonic process, such as a worker of ``batch``'s pool, may not).
+    """
+    if requested is not None:
+        return requested
+    cores = (len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity')
+             else os.cpu_count() or 1)
+    return cores >= 2 and not multiprocessing.current_process().daemon
+
+
+def open_files(spec: FilesSpec, *, process: bool, robot: Any = None
+               ) -> AnalysisFiles | FilesProcess:
+    """:class:`FilesProcess` if ``process``, else :class:`AnalysisFiles` (with ``robot``)."""
+    return FilesProcess(spec) if process else AnalysisFiles(spec, robot)
