@@ -6,9 +6,14 @@ Reading goes through ``rosbags``' ``AnyReader``; the hot messages are decoded by
 
 from __future__ import annotations
 
+import heapq
+import itertools
+import struct
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, BinaryIO
 
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -36,7 +41,6 @@ def absolute(topic: str) -> str:
     return topic if topic.startswith('/') else f'/{topic}'
 
 
-@dataclass(frozen=True)
 class InputEvent:
     """One decoded input message, in log order.
 
@@ -48,11 +52,18 @@ class InputEvent:
         error: Why the message cannot be decoded (``sample`` is None then).
     """
 
-    kind: str
-    log_time_ns: int
-    sample: JointStateSample | OdometrySample | WrenchSample | None
-    contact: str = ''
-    error: str = ''
+    __slots__ = ('contact', 'error', 'kind', 'log_time_ns', 'sample')
+
+    def __init__(self, kind: str, log_time_ns: int,
+                 sample: JointStateSample | OdometrySample | WrenchSample | None,
+                 contact: str = '', error: str = '') -> None:
+        # A plain class: a frozen dataclass's __init__ costs a microsecond more, four
+        # times a sample.
+        self.kind = kind
+        self.log_time_ns = log_time_ns
+        self.sample = sample
+        self.contact = contact
+        self.error = error
 
     def feed(self, session: InputSession) -> bool:
         """Give the message to ``session`` at its log time, as the node would on arrival.
@@ -82,7 +93,11 @@ class _Connection:
 
 
 class _Rosbags:
-    """A readable rosbag2 bag, through ``rosbags``' ``AnyReader`` (log order)."""
+    """A readable rosbag2 bag, through ``rosbags``' ``AnyReader`` (log order).
+
+    The messages of an intact MCAP bag are read by :class:`_IndexedMcap` (the same bytes
+    in the same order, a few times faster); any other bag by ``rosbags``.
+    """
 
     def __init__(self, bag_dir: Path) -> None:
         self.reader = AnyReader([bag_dir], default_typestore=TYPESTORE)
@@ -90,14 +105,190 @@ class _Rosbags:
         self.damage = ''  # rosbags reads only intact bags
         self.connections = [_Connection(c.topic, c.msgtype, c.msgcount)
                             for c in self.reader.connections]
+        self.fast = _IndexedMcap.of(bag_dir)
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        if self.fast is not None:
+            yield from self.fast.messages(topics)
+            return
         chosen = [c for c in self.reader.connections if c.topic in topics]
         for connection, log_time, raw in self.reader.messages(connections=chosen):
             yield connection.topic, connection.msgtype, log_time, raw
 
     def close(self) -> None:
         self.reader.close()
+
+
+_U16 = struct.Struct('<H')
+_U32 = struct.Struct('<I')
+_U64 = struct.Struct('<Q')
+_FOOTER = struct.Struct('<QQI')
+_CHUNK_INDEX = struct.Struct('<QQQQ')
+_MESSAGE = struct.Struct('<HIQQ')  # channel, sequence, log time, publish time
+_MAGIC = b'\x89MCAP0\r\n'
+
+
+class _IndexedMcap:
+    """The messages of intact, chunk-indexed MCAP files, in ``rosbags``' order.
+
+    ``rosbags`` yields the files one after the other; in a file, its chunks merged by
+    log time (ties: the chunk that starts earlier in the file first) and each chunk's
+    messages stably sorted by log time. This reads the same records with a few Python
+    operations per message instead of ``rosbags``' objects and ``heapq.merge`` per
+    message, and concatenates the chunks when their time ranges do not overlap (a merge
+    then gives the same order). Anything else (per-message compression, an unindexed
+    file, an unknown chunk compression) is left to ``rosbags``.
+    """
+
+    def __init__(self, files: list[Path]) -> None:
+        self.files = files
+
+    @staticmethod
+    def of(bag_dir: Path) -> _IndexedMcap | None:
+        """For a bag ``rosbags`` opened: this reader, or None when it does not apply."""
+        try:
+            import lz4.frame  # noqa: F401 - chunk decompression, installed with mcap
+            import yaml
+            import zstandard  # noqa: F401
+
+            info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+            info = info['rosbag2_bagfile_information']
+            files = [bag_dir / name for name in info['relative_file_paths']]
+            if (info['storage_identifier'] != 'mcap'
+                    or info.get('compression_mode') not in (None, '', 'none', 'NONE')
+                    or not all(f.suffix == '.mcap' and f.is_file() for f in files)):
+                return None
+        except Exception:  # no metadata, an unexpected layout: rosbags reads it
+            return None
+        return _IndexedMcap(files)
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        for path in self.files:
+            with path.open('rb') as stream:
+                yield from _file_messages(stream, topics)
+
+
+def _string_at(buf: bytes, pos: int) -> tuple[str, int]:
+    (length,) = _U32.unpack_from(buf, pos)
+    return buf[pos + 4:pos + 4 + length].decode(), pos + 4 + length
+
+
+def _summary(stream: BinaryIO) -> tuple[dict[int, tuple[str, str]], list[tuple[Any, ...]]]:
+    """Channels (id -> topic, schema name) and chunk indexes of one MCAP file."""
+    stream.seek(0, 2)
+    size = stream.tell()
+    stream.seek(size - 8 - 29)
+    tail = stream.read(37)
+    if tail[-8:] != _MAGIC or tail[0] != 0x02:
+        raise BagError('not an intact MCAP file')
+    summary_start, _, _ = _FOOTER.unpack_from(tail, 9)
+    if not summary_start:
+        raise BagError('MCAP file without a summary')
+    stream.seek(summary_start)
+    buf = stream.read(size - 8 - 29 - summary_start)
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, int]] = {}
+    chunks = []
+    pos = 0
+    while pos < len(buf):
+        op = buf[pos]
+        (length,) = _U64.unpack_from(buf, pos + 1)
+        body = pos + 9
+        if op == 0x03:  # Schema: id, name, ...
+            (sid,) = _U16.unpack_from(buf, body)
+            schemas[sid], _ = _string_at(buf, body + 2)
+        elif op == 0x04:  # Channel: id, schema id, topic, ...
+            cid, sid = struct.unpack_from('<HH', buf, body)
+            topic, _ = _string_at(buf, body + 4)
+            channels[cid] = (topic, sid)
+        elif op == 0x08:  # ChunkIndex
+            start, end, offset, _ = _CHUNK_INDEX.unpack_from(buf, body)
+            (map_length,) = _U32.unpack_from(buf, body + 32)
+            entries = buf[body + 36:body + 36 + map_length]
+            ids = {_U16.unpack_from(entries, k)[0] for k in range(0, map_length, 10)}
+            compression, after = _string_at(buf, body + 36 + map_length + 8)
+            compressed, uncompressed = struct.unpack_from('<QQ', buf, after)
+            chunks.append((start, end, offset, ids, compression, compressed, uncompressed))
+        pos = body + length
+    return ({cid: (topic, schemas.get(sid, '')) for cid, (topic, sid) in channels.items()},
+            chunks)
+
+
+def _decompress(data: bytes, compression: str, size: int) -> bytes:
+    if compression == '':
+        return data
+    if compression == 'zstd':
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == 'lz4':
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(data))
+    raise BagError(f'unknown MCAP chunk compression {compression!r}')
+
+
+def _chunk_messages(stream: BinaryIO, chunk: tuple[Any, ...],
+                    wanted: dict[int, tuple[str, str]]) -> list[tuple[int, str, str, bytes]]:
+    """A chunk's wanted messages, stably sorted by log time."""
+    _, _, offset, _, compression, compressed, uncompressed = chunk
+    stream.seek(offset + 9 + 24)
+    head = stream.read(4 + 4 + len(compression) + 8)
+    (crc,) = _U32.unpack_from(head)
+    raw = _decompress(stream.read(compressed), compression, uncompressed)
+    if len(raw) != uncompressed or (crc and zlib.crc32(raw) != crc):
+        raise BagError(f'MCAP chunk at byte {offset:,} is damaged (size or CRC)')
+    found = []
+    pos, end = 0, len(raw)
+    unpack = _MESSAGE.unpack_from
+    length_of = _U64.unpack_from
+    while pos < end:
+        (length,) = length_of(raw, pos + 1)
+        if raw[pos] == 0x05:
+            channel, _, log_time, _ = unpack(raw, pos + 9)
+            known = wanted.get(channel)
+            if known is not None:
+                found.append((log_time, known[0], known[1], raw[pos + 31:pos + 9 + length]))
+        pos += 9 + length
+    found.sort(key=_log_time)
+    return found
+
+
+def _log_time(message: tuple[int, str, str, bytes]) -> int:
+    return message[0]
+
+
+def _file_messages(stream: BinaryIO, topics: set[str]
+                   ) -> Iterator[tuple[str, str, int, bytes]]:
+    channels, chunks = _summary(stream)
+    wanted = {cid: c for cid, c in channels.items() if c[0] in topics}
+    chunks = [c for c in chunks if c[3] & wanted.keys()]
+    if not chunks:
+        return
+    # rosbags' merge order: by start time, then file position.
+    chunks.sort(key=lambda c: (c[0], c[2]))
+    disjoint = all(a[1] < b[0] or (a[1] == b[0] and a[2] < b[2])
+                   for a, b in itertools.pairwise(chunks))
+    if disjoint:  # each chunk's messages all come before the next chunk's
+        for chunk in chunks:
+            for log_time, topic, msgtype, data in _chunk_messages(stream, chunk, wanted):
+                yield topic, msgtype, log_time, data
+        return
+
+    def source(chunk: tuple[Any, ...]) -> Iterator[tuple[int, int, int, str, str, bytes]]:
+        offset = chunk[2]
+        for k, (log_time, topic, msgtype, data) in enumerate(
+                _chunk_messages(stream, chunk, wanted)):
+            yield log_time, offset, k, topic, msgtype, data
+
+    # Lazily, as rosbags: a chunk is read when the merge reaches its start time.
+    def lazy(chunk: tuple[Any, ...]) -> Iterator[tuple[int, int, int, str, str, bytes]]:
+        yield chunk[0], 0, 0, '', '', b''  # a marker at the chunk's start
+        yield from source(chunk)
+
+    for log_time, offset, _, topic, msgtype, data in heapq.merge(*map(lazy, chunks)):
+        if offset:
+            yield topic, msgtype, log_time, data
 
 
 class _SalvagedMcap:
@@ -300,16 +491,17 @@ class InputBag:
         odom_topic = absolute(params.base.odometry_topic)
         contact_of = {absolute(c.wrench_topic): c.name for c in params.contacts}
         decoder = InputDecoder()
-        decode = {'joints': decoder.joints, 'odometry': decoder.odometry,
-                  'wrench': decoder.wrench}
+        # topic -> (kind, decoder, contact); the joint states' entry last: it wins when
+        # one topic is named twice, as the checks above saw it.
+        route = {topic: ('wrench', decoder.wrench, contact)
+                 for topic, contact in contact_of.items()}
+        route[odom_topic] = ('odometry', decoder.odometry, '')
+        route[joint_topic] = ('joints', decoder.joints, '')
         try:
-            for topic, _, log_time, raw in self.source.messages(
-                    {joint_topic, odom_topic, *contact_of}):
-                kind = ('joints' if topic == joint_topic else
-                        'odometry' if topic == odom_topic else 'wrench')
-                contact = contact_of.get(topic, '')
+            for topic, _, log_time, raw in self.source.messages(set(route)):
+                kind, decode, contact = route[topic]
                 try:
-                    yield InputEvent(kind, log_time, decode[kind](raw), contact)
+                    yield InputEvent(kind, log_time, decode(raw), contact)
                 except CdrError as err:
                     yield InputEvent(kind, log_time, None, contact, error=f'{err} (on {topic})')
         except Exception as err:  # truncated files surface as various rosbags/mcap errors
