@@ -7,7 +7,8 @@ measures, in the same run:
 
 * baseline: ``AnyReader`` over every input message + ``deserialize_cdr`` of each;
 * ``analyze`` writing the CSV only, and with the output MCAP and the plot (in this process,
-  start-up paid by the first run);
+  start-up paid by the first run; the files written by a second process, as by default,
+  and by this one);
 * ``stability-monitor analyze`` as a user runs it (all outputs, a fresh process: imports,
   model, kernel loading included), with its peak RSS;
 * where the time goes: read + fast decode, per-sample measurement (Pinocchio, filters),
@@ -163,21 +164,24 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     return out
 
 
-#: Runs the CLI and prints its peak RSS (VmHWM: of this process image only; a child's
-#: ru_maxrss would also count the parent's pages it was forked with).
-_CLI = """import sys
+#: Runs the CLI and prints its peak RSS (VmHWM: of this process image only; a forked
+#: child's ru_maxrss would also count the parent's pages), then the largest of the
+#: children's (the process writing the files: a fresh interpreter, so its own pages).
+_CLI = """import resource, sys
 from stability_monitor.cli import main
 try:
     code = main(sys.argv[1:])
 finally:
     status = open('/proc/self/status').read()
     print('VmHWM', status.split('VmHWM:')[1].split()[0], file=sys.stderr)
+    print('CHILD', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, file=sys.stderr)
 sys.exit(code)
 """
 
 
-def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float]:
-    """Wall time [s] and peak RSS [MiB] of ``stability-monitor analyze`` in a fresh process."""
+def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float, float]:
+    """Wall time [s] and peak RSS [MiB] of ``stability-monitor analyze`` in a fresh process,
+    and of its child writing the files (0 without one)."""
     folder = Path(tempfile.mkdtemp())
     command = [sys.executable, '-c', _CLI, 'analyze', str(path), '--params', str(params_file),
                '--out', str(folder / 'out')]
@@ -192,22 +196,25 @@ def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float]
         raise RuntimeError(f'{" ".join(command)} exited with {done.returncode}:\n'
                            f'{done.stderr}')
     peak_kib = int(done.stderr.rsplit('VmHWM', 1)[1].split()[0])
-    return seconds, peak_kib / 1024
+    child_kib = int(done.stderr.rsplit('CHILD', 1)[1].split()[0])
+    return seconds, peak_kib / 1024, child_kib / 1024
 
 
 def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
     base_s, samples = baseline(path)
     params = load_params(params_file)
     timings = {}
-    for label, bag, plot in (('analyze(), CSV only', False, False),
-                             ('analyze(), CSV + MCAP + plot', True, True)):
+    for label, bag, plot, process in (
+            ('analyze(), CSV only', False, False, None),
+            ('analyze(), CSV + MCAP + plot', True, True, None),
+            ('analyze(), CSV + MCAP + plot, files in this process', True, True, False)):
         folder = Path(tempfile.mkdtemp())
         start = time.perf_counter()
         analyze(path, params, out_dir=folder, urdf=str(urdf) if urdf else None,
-                write_bag=bag, write_plot=plot)
+                write_bag=bag, write_plot=plot, files_process=process)
         timings[label] = time.perf_counter() - start
         shutil.rmtree(folder)
-    cli_s, rss = cli(path, params_file, urdf)
+    cli_s, rss, child_rss = cli(path, params_file, urdf)
     timings['stability-monitor analyze (CLI, all outputs, start-up included)'] = cli_s
     print(f'\n## {name}: {samples} joint-state samples ({samples / 1000:.0f} s at 1 kHz)')
     print('| run | seconds | samples/s | ratio to baseline |\n|---|---|---|---|')
@@ -216,7 +223,7 @@ def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
     for label, seconds in timings.items():
         print(f'| {label} | {seconds:.2f} | {samples / seconds:,.0f} | '
               f'{seconds / base_s:.2f} |')
-    print(f'\npeak RSS of the CLI run: {rss:.0f} MiB')
+    print(f'\npeak RSS of the CLI run: {rss:.0f} MiB (its files process: {child_rss:.0f} MiB)')
     print('\nwhere the time goes (stage by stage, µs per sample):')
     for stage, seconds in breakdown(path, params_file, urdf).items():
         print(f'  {stage:62s} {seconds / samples * 1e6:7.1f}')

@@ -114,8 +114,11 @@ class AnalysisFiles:
         self.spec = spec
         self.columns = csv_columns(spec.contacts)
         self.csv = CsvWriter(spec.out_dir / 'stability.csv', self.columns)
-        self.figure = (FigureData(spec.contacts, self.columns, spec.expected_rows)
-                       if spec.write_plot else None)
+        self.figure = None
+        if spec.write_plot:
+            from . import plot  # noqa: F401 - matplotlib now, while the analysis starts
+
+            self.figure = FigureData(spec.contacts, self.columns, spec.expected_rows)
         self.summary = FilesSummary(min_margins={p.name: None for p in POINTS})
         self._margin_columns = [self.columns.index(f'{p.csv}_margin') - 2 for p in POINTS]
         self.writer = None
@@ -315,17 +318,24 @@ class FilesProcess:
         return value
 
 
-def use_process(requested: bool | None) -> bool:
-    """Whether to write the files in a child process.
+#: Rows from which the files' process pays for its start-up (about a second: imports,
+#: the URDF) [rows]; a shorter bag is written in the analysis's process.
+PROCESS_MIN_ROWS = 20_000
 
-    None (automatic): when the machine has two cores or more and this process may start
-    one (a daemonic process, such as a worker of ``batch``'s pool, may not).
+
+def use_process(requested: bool | None, rows: int) -> bool:
+    """Whether to write the files of an analysis of ``rows`` rows in a child process.
+
+    None (automatic): for at least :data:`PROCESS_MIN_ROWS` rows, when the machine has two
+    cores or more and this process may start one (a daemonic process, such as a worker
+    of a pool, may not).
     """
     if requested is not None:
         return requested
     cores = (len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity')
              else os.cpu_count() or 1)
-    return cores >= 2 and not multiprocessing.current_process().daemon
+    return (rows >= PROCESS_MIN_ROWS and cores >= 2
+            and not multiprocessing.current_process().daemon)
 
 
 def open_files(spec: FilesSpec, *, process: bool, robot: Any = None

@@ -93,7 +93,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
     """Analyse a bag; write ``stability.csv``, ``events.csv`` (and ``.mcap``, ``.png``).
 
     The files are written batch by batch as the analysis goes (memory does not grow with
-    the bag), in a second process when the machine has two cores
+    the bag), in a second process for a long bag when the machine has two cores
     (:mod:`.analysis_files`).
 
     Args:
@@ -107,8 +107,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         batch_size: Samples whose criteria are computed together (results do not depend
             on it).
         keep_table: Keep the whole table in memory (:attr:`AnalysisSummary.table`).
-        files_process: Write the files in a child process (None: when two cores are
-            available and this process may start one; see
+        files_process: Write the files in a child process (None: for a long bag, when
+            two cores are available and this process may start one; see
             :func:`.analysis_files.use_process`).
 
     Raises:
@@ -129,7 +129,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         files = open_files(FilesSpec(out_dir, params, robot.urdf, contacts, total,
                                      write_bag=write_bag, write_plot=write_plot,
                                      title=bag_path.name),
-                           process=use_process(files_process), robot=robot)
+                           process=use_process(files_process, total), robot=robot)
         try:
             monitor = StabilityMonitor(robot, params)
             assert monitor.contact_names == contacts

@@ -304,7 +304,7 @@ def batch(bags: Sequence[Path], params_path: Path, out: Path, *, jobs: int | Non
     skipped = len(results)
     if progress is not None:
         progress(skipped, len(bags))
-    # One bag at a time in this process: its files in a second process (two cores).
+    # One bag at a time in this process: a long one's files in a second process (two cores).
     files_process = None if workers == 1 and not scheduler else False
     args = (params_path, key, urdf, write_bag, write_plot, files_process)
     runs = _dask(todo, args, scheduler) if scheduler else _local(todo, args, workers)

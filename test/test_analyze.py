@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -420,3 +421,13 @@ def test_output_folder_is_a_bag_with_the_robot(standing_bag: Path, tmp_path: Pat
         chunks = make_reader(stream).get_summary().chunk_indexes
     assert chunks
     assert {c.compression for c in chunks} == {'zstd'}
+
+
+def test_the_files_process_is_for_long_bags_on_two_cores() -> None:
+    from stability_monitor.analysis_files import PROCESS_MIN_ROWS, use_process
+
+    cores = len(os.sched_getaffinity(0))
+    assert use_process(None, PROCESS_MIN_ROWS) == (cores >= 2)
+    assert not use_process(None, PROCESS_MIN_ROWS - 1)  # its start-up would cost more
+    assert use_process(True, 10)
+    assert not use_process(False, 10**6)
