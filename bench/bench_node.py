@@ -3,7 +3,8 @@
 Not a test. A driver (this process) publishes joint_states of a 30+ joint humanoid (Talos
 from example-robot-data when installed, else the project's 23-joint robot), two foot
 wrenches and odometry at each rate for ``--seconds``; it subscribes to the tick's last
-output (``~/support_polygon`` for the monitor, ``~/point`` for the relay) and reports:
+output (``~/support_polygon`` for the monitor and the same-I/O relay, ``~/point`` for the
+relay; ``relay.py`` has both relays) and reports:
 
 * processed rate and drops (outputs received vs inputs sent);
 * end-to-end latency p50 / p99: input publish -> that tick's last output received;
@@ -161,6 +162,11 @@ def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
         args = [sys.executable, '-m', 'stability_monitor.ros.node', '--ros-args',
                 '--params-file', str(params)]
         output, output_type = '/stability_monitor/support_polygon', PolygonStamped
+    elif kind == 'relay_io':
+        document = yaml.safe_load(params.read_text())['stability_monitor']['ros__parameters']
+        contacts = [c for c in document['contacts'] if isinstance(document[c], dict)]
+        args = [sys.executable, str(ROOT / 'bench' / 'relay.py'), '--same-io', *contacts]
+        output, output_type = '/relay_io/support_polygon', PolygonStamped
     else:
         args = [sys.executable, str(ROOT / 'bench' / 'relay.py')]
         output, output_type = '/relay/point', PointStamped
@@ -198,11 +204,13 @@ def main() -> None:
         print('| node | rate [Hz] | processed [Hz] | drops | latency p50 [ms] | '
               'p99 [ms] | node CPU [cores] |\n|---|---|---|---|---|---|---|')
         for rate in args.rates:
-            for kind, first in (('relay', False), ('monitor', False), ('monitor', True)):
+            for kind, first in (('relay', False), ('relay_io', False), ('monitor', False),
+                                ('monitor', True)):
                 r = measure(kind, rate, args.seconds, urdf, params, frames,
                             joints_first=first)
-                label = kind if kind == 'relay' else \
-                    f'{kind}, joint state {"first" if first else "last"}'
+                label = {'relay': 'relay', 'relay_io': "relay, the monitor's inputs and "
+                         'outputs'}.get(kind, f'{kind}, joint state '
+                                              f'{"first" if first else "last"}')
                 print(f'| {label} | {rate:.0f} | {r["rate"]:.0f} | {r["drops"]} '
                       f'({r["drops"] / r["sent"] * 100:.1f} %) | {r["p50"]:.2f} | '
                       f'{r["p99"]:.2f} | {r["cpu"]:.2f} |', flush=True)

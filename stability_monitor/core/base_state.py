@@ -95,6 +95,7 @@ class OdometryBase:
         self._stamp: int | None = None
         self._acceleration: np.ndarray | None = None
         self._jerk: np.ndarray | None = None
+        self._converted: tuple[OdometrySample, np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forget the differentiation history (time jump)."""
@@ -106,11 +107,20 @@ class OdometryBase:
     def convert(self, odometry: OdometrySample) -> tuple[np.ndarray, np.ndarray]:
         """``(q[0:7], v[0:6])`` of the root at the odometry's stamp (no state change).
 
+        The last message's conversion is kept: with odometry slower than the joint states
+        (100-500 Hz against 1 kHz) several samples use one message. The arrays are shared:
+        read, do not modify.
+
         Raises:
             InputError: unusable odometry (see :func:`odometry_to_base`).
         """
-        return odometry_to_base(odometry, self.frame_in_root,
-                                twist_in_world=self.twist_in_world)
+        last = self._converted
+        if last is not None and last[0] is odometry:
+            return last[1], last[2]
+        pose, twist = odometry_to_base(odometry, self.frame_in_root,
+                                       twist_in_world=self.twist_in_world)
+        self._converted = (odometry, pose, twist)
+        return pose, twist
 
     def at(self, odometry: OdometrySample, pose: np.ndarray, twist: np.ndarray,
            stamp_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
