@@ -248,7 +248,7 @@ class FigureData:
             xy = np.column_stack([column(rows, f'{point.csv}_x'),
                                   column(rows, f'{point.csv}_y')])
             xy[~(margin >= -FAR_OUTSIDE_M)] = np.nan  # far outside (a fall), or no polygon
-            self._paths[point.name].append(xy[picked])
+            self._paths[point.name].append(xy[picked].copy())  # not a view of the batch
             finite = np.flatnonzero(np.isfinite(xy[:, 0]))
             if len(finite):
                 self.last_point[point.name] = (float(xy[finite[-1], 0]),
@@ -257,7 +257,7 @@ class FigureData:
         force = np.linalg.norm(np.column_stack([column(rows, f'ext_force_{a}')
                                                 for a in 'xyz']), axis=1)
         self.series['force'].add(t, force)
-        self._samples['force'].append(force[picked])
+        self._samples['force'].append(force[picked].copy())
         rates = []
         for source in ('', '_meas'):
             for axis in 'xy':

@@ -431,3 +431,39 @@ def test_the_files_process_is_for_long_bags_on_two_cores() -> None:
     assert not use_process(None, PROCESS_MIN_ROWS - 1)  # its start-up would cost more
     assert use_process(True, 10)
     assert not use_process(False, 10**6)
+
+
+def test_the_figure_keeps_a_bounded_sample_not_views_of_the_batches(standing_bag: Path) -> None:
+    """What the figure keeps of a bag is bounded by its buckets and trajectory points,
+    whatever the bag's length; nothing it keeps holds a batch alive (a strided view would
+    keep every row)."""
+    from stability_monitor.core import InputSession, StabilityMonitor
+    from stability_monitor.figure import FigureData
+    from stability_monitor.io.bag import InputBag
+    from stability_monitor.io.table import csv_columns, table_rows
+
+    params = load_params(PARAMS)
+    monitor = StabilityMonitor(RobotModel(URDF), params)
+    contacts = monitor.contact_names
+    figure = FigureData(contacts, csv_columns(contacts), SAMPLES, buckets=20, path_points=50)
+
+    def sink(criteria: object, arrivals: list[int]) -> None:
+        rows, active = table_rows(criteria, contacts)  # type: ignore[arg-type]
+        figure.add(criteria, rows, active)  # type: ignore[arg-type]
+
+    session = InputSession(monitor, sink, capacity=37, keep_failed_rows=True)
+    with InputBag(standing_bag, params) as bag:
+        for event in bag.events():
+            event.feed(session)
+    session.finish()
+    assert figure.rows == SAMPLES
+    assert figure.stride == 8
+    batches = -(-SAMPLES // 37)
+    for name in ('cop', 'zmp'):
+        path = figure.path(name)
+        assert len(path) <= 50 + batches  # every stride-th row: one more per batch at most
+        assert np.isfinite(path).any()
+    kept = [a for parts in figure._paths.values() for a in parts] + \
+        [a for parts in figure._samples.values() for a in parts]
+    assert all(a.base is None for a in kept)  # copies, not views of a batch
+    assert all(len(e.points()[0]) <= 2 * 20 for e in figure.series.values())
