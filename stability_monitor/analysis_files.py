@@ -263,6 +263,10 @@ class FilesProcess:
             self._process = subprocess.Popen(
                 [sys.executable, '-c', _CHILD, str(to_child), str(from_child)],
                 pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL, env=env)
+        except OSError:
+            os.close(inbox)
+            os.close(outbox)
+            raise
         finally:
             os.close(to_child)
             os.close(from_child)
@@ -338,7 +342,18 @@ def use_process(requested: bool | None, rows: int) -> bool:
             and not multiprocessing.current_process().daemon)
 
 
-def open_files(spec: FilesSpec, *, process: bool, robot: Any = None
+def open_files(spec: FilesSpec, *, process: bool, robot: Any = None, fallback: bool = True
                ) -> AnalysisFiles | FilesProcess:
-    """:class:`FilesProcess` if ``process``, else :class:`AnalysisFiles` (with ``robot``)."""
-    return FilesProcess(spec) if process else AnalysisFiles(spec, robot)
+    """:class:`FilesProcess` if ``process``, else :class:`AnalysisFiles` (with ``robot``).
+
+    A child that cannot be started (no ``sys.executable``, no processes left) falls back
+    to this process with ``fallback``, else raises :class:`FilesError`.
+    """
+    if process:
+        try:
+            return FilesProcess(spec)
+        except OSError as err:
+            if not fallback:
+                raise FilesError(f'cannot start the process writing the files ({err}); '
+                                 'files_process=False writes them in this one') from err
+    return AnalysisFiles(spec, robot)

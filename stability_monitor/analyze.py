@@ -129,7 +129,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         files = open_files(FilesSpec(out_dir, params, robot.urdf, contacts, total,
                                      write_bag=write_bag, write_plot=write_plot,
                                      title=bag_path.name),
-                           process=use_process(files_process, total), robot=robot)
+                           process=use_process(files_process, total), robot=robot,
+                           fallback=files_process is None)
         try:
             monitor = StabilityMonitor(robot, params)
             assert monitor.contact_names == contacts

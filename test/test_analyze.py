@@ -467,3 +467,17 @@ def test_the_figure_keeps_a_bounded_sample_not_views_of_the_batches(standing_bag
         [a for parts in figure._samples.values() for a in parts]
     assert all(a.base is None for a in kept)  # copies, not views of a batch
     assert all(len(e.points()[0]) <= 2 * 20 for e in figure.series.values())
+
+
+def test_a_files_process_that_cannot_start(standing_bag: Path, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """No interpreter to start: automatic falls back to this process, asked for raises."""
+    monkeypatch.setattr(sys, 'executable', str(tmp_path / 'no-python'))
+    monkeypatch.setattr('stability_monitor.analysis_files.PROCESS_MIN_ROWS', 1)
+    params = load_params(PARAMS)
+    summary = analyze(standing_bag, params, out_dir=tmp_path / 'auto', write_bag=False,
+                      write_plot=False)
+    assert summary.samples == SAMPLES
+    with pytest.raises(StabilityMonitorError, match=r'cannot start the process writing the '
+                       r'files .*files_process=False'):
+        analyze(standing_bag, params, out_dir=tmp_path / 'asked', files_process=True)
