@@ -7,8 +7,8 @@ figure is drawn at :meth:`AnalysisFiles.close`.
 
 :class:`FilesProcess` does the same in a child process, so that on a machine with two
 cores the files are written while the next batches are measured: the criteria of each
-batch go through a pipe (pickled, about 1.2 kB a row), and the child sends back what
-:meth:`~AnalysisFiles.close` returns or the error that stopped it.
+batch go through a pipe (pickled, about 1.2 kB a row; :class:`.child.Child`), and the
+child sends back what :meth:`~AnalysisFiles.close` returns or the error that stopped it.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ import io
 import multiprocessing
 import os
 import signal
-import subprocess
-import sys
 import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .child import Child
 from .core.criteria import Criteria
 from .core.errors import StabilityMonitorError
 from .core.events import Event
@@ -232,46 +231,17 @@ def _describe(err: Exception) -> str:
     return f'{type(err).__name__}: {err} ({Path(where.filename).name}:{where.lineno})'
 
 
-#: The child's command: this module's :func:`_serve` on two pipe descriptors.
-_CHILD = ('import sys; from multiprocessing.connection import Connection; '
-          'from stability_monitor.analysis_files import _serve; '
-          '_serve(Connection(int(sys.argv[1]), writable=False), '
-          'Connection(int(sys.argv[2]), readable=False))')
-
-
 class FilesProcess:
-    """:class:`AnalysisFiles` in a child process (same methods).
-
-    The child is a fresh interpreter (``python -c``) talking over two pipes, not a
-    ``multiprocessing`` process: that would import the caller's main module again, and a
-    script calling :func:`~stability_monitor.analyze.analyze` without an
-    ``if __name__ == '__main__'`` guard would then start analyses recursively.
+    """:class:`AnalysisFiles` in a child process (same methods; :class:`.child.Child`).
 
     Raises:
+        OSError: the child cannot be started.
         FilesError: from :meth:`close`, when the child could not write the files (its
             error), or died.
     """
 
     def __init__(self, spec: FilesSpec) -> None:
-        to_child, inbox = os.pipe()
-        outbox, from_child = os.pipe()
-        package_root = str(Path(__file__).resolve().parent.parent)
-        env = dict(os.environ)
-        env['PYTHONPATH'] = os.pathsep.join(
-            p for p in (package_root, env.get('PYTHONPATH', '')) if p)
-        try:
-            self._process = subprocess.Popen(
-                [sys.executable, '-c', _CHILD, str(to_child), str(from_child)],
-                pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL, env=env)
-        except OSError:
-            os.close(inbox)
-            os.close(outbox)
-            raise
-        finally:
-            os.close(to_child)
-            os.close(from_child)
-        self._outbox = Connection(inbox, readable=False)
-        self._inbox = Connection(outbox, writable=False)
+        self._child = Child('stability_monitor.analysis_files', '_serve')
         self._failed = ''
         self._send(spec)
 
@@ -279,7 +249,7 @@ class FilesProcess:
         if self._failed:
             return
         try:
-            self._outbox.send(message)
+            self._child.send(message)
         except OSError as err:  # BrokenPipeError: the child died
             self._failed = f'the process writing the files died ({err})'
 
@@ -302,22 +272,16 @@ class FilesProcess:
         self._send(message)
         try:
             if not self._failed:
-                kind, value = self._inbox.recv()
+                kind, value = self._child.recv()
                 if kind == 'error':
                     self._failed = value
         except (EOFError, OSError) as err:
             self._failed = f'the process writing the files died ({err or type(err).__name__})'
         finally:
-            self._outbox.close()
-            self._inbox.close()
-            try:
-                self._process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self._process.kill()
-                self._process.wait()
+            code = self._child.close()
         if self._failed:
-            if self._process.returncode:
-                self._failed += f' (exit code {self._process.returncode})'
+            if code:
+                self._failed += f' (exit code {code})'
             raise FilesError(f'cannot write the analysis files: {self._failed}')
         return value
 

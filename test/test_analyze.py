@@ -181,8 +181,8 @@ def test_a_dead_files_process_is_an_error(standing_bag: Path, tmp_path: Path,
     add = FilesProcess.add
 
     def kill_then_add(self: FilesProcess, *args: object) -> None:
-        self._process.kill()
-        self._process.wait()
+        self._child.process.kill()
+        self._child.process.wait()
         add(self, *args)  # type: ignore[arg-type]
 
     monkeypatch.setattr(FilesProcess, 'add', kill_then_add)

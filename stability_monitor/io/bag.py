@@ -13,7 +13,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -21,9 +21,11 @@ from rosbags.typesys import Stores, get_typestore
 from ..core.errors import StabilityMonitorError
 from ..core.params import Params
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
-from ..core.session import InputSession
 from .cdr import CdrError
 from .decode import InputDecoder
+
+if TYPE_CHECKING:  # a reader process needs no monitor (numba, Pinocchio)
+    from ..core.session import InputSession
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -506,5 +508,3 @@ class InputBag:
                     yield InputEvent(kind, log_time, None, contact, error=f'{err} (on {topic})')
         except Exception as err:  # truncated files surface as various rosbags/mcap errors
             raise BagError(f'cannot read bag {self.path}: {err}') from err
-
-

@@ -1,0 +1,82 @@
+"""A helper process: a fresh interpreter running one function on two pipes.
+
+``analyze`` writes its files in such a process while it measures
+(:mod:`.analysis_files`). A fresh interpreter (``python -c``), not
+``multiprocessing``: its spawn runs the caller's main module again, so a script calling
+``analyze`` without an ``if __name__ == '__main__'`` guard would start analyses
+recursively.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+#: The child's program: ``module.function(inbox, outbox)`` on the two descriptors.
+_PROGRAM = ('import importlib, sys; from multiprocessing.connection import Connection; '
+            'getattr(importlib.import_module(sys.argv[1]), sys.argv[2])('
+            'Connection(int(sys.argv[3]), writable=False), '
+            'Connection(int(sys.argv[4]), readable=False))')
+
+
+class Child:
+    """Start ``module.function(inbox, outbox)`` in a new interpreter; talk to it.
+
+    The child receives what :meth:`send` sends on its ``inbox`` and answers on its
+    ``outbox``; when this process goes away, its ``inbox.recv()`` raises ``EOFError``.
+
+    Raises:
+        OSError: the interpreter cannot be started.
+    """
+
+    def __init__(self, module: str, function: str) -> None:
+        to_child, inbox = os.pipe()
+        outbox, from_child = os.pipe()
+        package_root = str(Path(__file__).resolve().parent.parent)
+        env = dict(os.environ)
+        env['PYTHONPATH'] = os.pathsep.join(
+            p for p in (package_root, env.get('PYTHONPATH', '')) if p)
+        try:
+            self.process = subprocess.Popen(
+                [sys.executable, '-c', _PROGRAM, module, function, str(to_child),
+                 str(from_child)],
+                pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL, env=env)
+        except OSError:
+            os.close(inbox)
+            os.close(outbox)
+            raise
+        finally:
+            os.close(to_child)
+            os.close(from_child)
+        self._outbox = Connection(inbox, readable=False)
+        self._inbox = Connection(outbox, writable=False)
+
+    def send(self, message: Any) -> None:
+        """Pickle ``message`` to the child (blocks while it is a pipe's worth behind).
+
+        Raises:
+            OSError: the child is gone (``BrokenPipeError``).
+        """
+        self._outbox.send(message)
+
+    def recv(self) -> Any:
+        """The child's next message.
+
+        Raises:
+            EOFError: the child is gone.
+        """
+        return self._inbox.recv()
+
+    def close(self, timeout: float = 30.0) -> int:
+        """Close the pipes and wait for the child (killed after ``timeout``); its exit code."""
+        self._outbox.close()
+        self._inbox.close()
+        try:
+            return self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            return self.process.wait()
