@@ -25,6 +25,16 @@ from ..core.params import Params
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
 from .cdr import CdrError
 from .decode import InputDecoder
+from .mcap_format import (
+    CHANNEL,
+    CHUNK_INDEX,
+    FOOTER,
+    FOOTER_RECORD_SIZE,
+    MAGIC,
+    MESSAGE,
+    MESSAGE_PREFIX,
+    SCHEMA,
+)
 
 if TYPE_CHECKING:  # a reader process needs no monitor (numba, Pinocchio)
     from ..core.session import InputSession
@@ -126,10 +136,10 @@ class _Rosbags:
 _U16 = struct.Struct('<H')
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
-_FOOTER = struct.Struct('<QQI')
-_CHUNK_INDEX = struct.Struct('<QQQQ')
-_MESSAGE = struct.Struct('<HIQQ')  # channel, sequence, log time, publish time
-_MAGIC = b'\x89MCAP0\r\n'
+_FOOTER_FIELDS = struct.Struct('<QQI')
+_CHUNK_INDEX_FIELDS = struct.Struct('<QQQQ')
+_MESSAGE_FIELDS = struct.Struct('<HIQQ')  # channel, sequence, log time, publish time
+_DATA_AT = MESSAGE_PREFIX.itemsize  # a Message record's data, from its start
 
 
 class _IndexedMcap:
@@ -181,15 +191,16 @@ def _summary(stream: BinaryIO) -> tuple[dict[int, tuple[str, str]], list[tuple[A
     """Channels (id -> topic, schema name) and chunk indexes of one MCAP file."""
     stream.seek(0, 2)
     size = stream.tell()
-    stream.seek(size - 8 - 29)
-    tail = stream.read(37)
-    if tail[-8:] != _MAGIC or tail[0] != 0x02:
+    footer_at = size - len(MAGIC) - FOOTER_RECORD_SIZE
+    stream.seek(footer_at)
+    tail = stream.read(FOOTER_RECORD_SIZE + len(MAGIC))
+    if tail[-len(MAGIC):] != MAGIC or tail[0] != FOOTER:
         raise BagError('not an intact MCAP file')
-    summary_start, _, _ = _FOOTER.unpack_from(tail, 9)
+    summary_start, _, _ = _FOOTER_FIELDS.unpack_from(tail, 9)
     if not summary_start:
         raise BagError('MCAP file without a summary')
     stream.seek(summary_start)
-    buf = stream.read(size - 8 - 29 - summary_start)
+    buf = stream.read(footer_at - summary_start)
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
     chunks = []
@@ -198,15 +209,15 @@ def _summary(stream: BinaryIO) -> tuple[dict[int, tuple[str, str]], list[tuple[A
         op = buf[pos]
         (length,) = _U64.unpack_from(buf, pos + 1)
         body = pos + 9
-        if op == 0x03:  # Schema: id, name, ...
+        if op == SCHEMA:  # id, name, ...
             (sid,) = _U16.unpack_from(buf, body)
             schemas[sid], _ = _string_at(buf, body + 2)
-        elif op == 0x04:  # Channel: id, schema id, topic, ...
+        elif op == CHANNEL:  # id, schema id, topic, ...
             cid, sid = struct.unpack_from('<HH', buf, body)
             topic, _ = _string_at(buf, body + 4)
             channels[cid] = (topic, sid)
-        elif op == 0x08:  # ChunkIndex
-            start, end, offset, _ = _CHUNK_INDEX.unpack_from(buf, body)
+        elif op == CHUNK_INDEX:
+            start, end, offset, _ = _CHUNK_INDEX_FIELDS.unpack_from(buf, body)
             (map_length,) = _U32.unpack_from(buf, body + 32)
             entries = buf[body + 36:body + 36 + map_length]
             ids = {_U16.unpack_from(entries, k)[0] for k in range(0, map_length, 10)}
@@ -244,15 +255,16 @@ def _chunk_messages(stream: BinaryIO, chunk: tuple[Any, ...],
         raise BagError(f'MCAP chunk at byte {offset:,} is damaged (size or CRC)')
     found = []
     pos, end = 0, len(raw)
-    unpack = _MESSAGE.unpack_from
+    unpack = _MESSAGE_FIELDS.unpack_from
     length_of = _U64.unpack_from
     while pos < end:
         (length,) = length_of(raw, pos + 1)
-        if raw[pos] == 0x05:
+        if raw[pos] == MESSAGE:
             channel, _, log_time, _ = unpack(raw, pos + 9)
             known = wanted.get(channel)
             if known is not None:
-                found.append((log_time, known[0], known[1], raw[pos + 31:pos + 9 + length]))
+                found.append((log_time, known[0], known[1],
+                              raw[pos + _DATA_AT:pos + 9 + length]))
         pos += 9 + length
     found.sort(key=_log_time)
     return found

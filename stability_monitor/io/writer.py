@@ -18,6 +18,23 @@ from typing import Any
 import numpy as np
 
 from .decode import typestore
+from .mcap_format import (
+    ATTACHMENT_INDEX,
+    CHANNEL,
+    CHUNK,
+    CHUNK_INDEX,
+    DATA_END,
+    FOOTER,
+    HEADER,
+    MAGIC,
+    MESSAGE,
+    MESSAGE_INDEX,
+    MESSAGE_PREFIX,
+    METADATA_INDEX,
+    SCHEMA,
+    STATISTICS,
+    SUMMARY_OFFSET,
+)
 
 #: Offered QoS of a latched topic (robot_description), as rosbag2 records it, so that
 #: ``ros2 bag play`` offers it transient local again.
@@ -28,15 +45,7 @@ STREAM = {'history': 'keep_last', 'depth': 1000, 'reliability': 'reliable',
           'durability': 'volatile'}
 _INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 
-_MAGIC = b'\x89MCAP0\r\n'
-# Record opcodes (MCAP specification).
-_HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
-_CHUNK_INDEX, _ATTACHMENT_INDEX, _STATISTICS, _METADATA_INDEX = 8, 0x0A, 0x0B, 0x0D
-_SUMMARY_OFFSET, _DATA_END = 0x0E, 0x0F
-#: A Message record before its data: opcode, length, channel, sequence, log and publish time.
-_MESSAGE_PREFIX = np.dtype([('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'),
-                            ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')])
-_PREFIX = _MESSAGE_PREFIX.itemsize  # 31
+_PREFIX = MESSAGE_PREFIX.itemsize  # 31
 _SINGLE = struct.Struct('<BQHIQQ')
 
 
@@ -79,8 +88,8 @@ def message_records(channel: int, log_times_ns: np.ndarray,
         sizes = np.full(n, data.shape[1] if data.ndim == 2 else 0, dtype=np.int64)
     else:
         sizes = np.fromiter(map(len, data), dtype=np.int64, count=n)
-    prefix = np.empty(n, dtype=_MESSAGE_PREFIX)
-    prefix['opcode'] = _MESSAGE
+    prefix = np.empty(n, dtype=MESSAGE_PREFIX)
+    prefix['opcode'] = MESSAGE
     prefix['length'] = sizes + (_PREFIX - 9)
     prefix['channel'] = channel
     prefix['sequence'] = 0
@@ -193,7 +202,7 @@ class McapWriter:
 
         self._compress = zstandard.ZstdCompressor().compress
         self._stream = self.path.open('wb')
-        self._stream.write(_MAGIC + _record(_HEADER, _string('ros2')
+        self._stream.write(MAGIC + _record(HEADER, _string('ros2')
                                             + _string('stability_monitor')))
         return self
 
@@ -206,7 +215,7 @@ class McapWriter:
                 text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
                 schema = self._schemas[msgtype] = len(self._schemas) + 1
                 raw = text.encode()
-                record = _record(_SCHEMA, struct.pack('<H', schema) + _string(msgtype)
+                record = _record(SCHEMA, struct.pack('<H', schema) + _string(msgtype)
                                  + _string('ros2msg') + struct.pack('<I', len(raw)) + raw)
                 self._schema_records.append(record)
                 self._chunk.add(record)
@@ -216,7 +225,7 @@ class McapWriter:
             qos = yaml.safe_dump(self._profiles(topic), sort_keys=False)
             channel = self._channels[topic] = len(self._channels) + 1
             meta = _string('offered_qos_profiles') + _string(qos)
-            record = _record(_CHANNEL, struct.pack('<HH', channel, schema) + _string(topic)
+            record = _record(CHANNEL, struct.pack('<HH', channel, schema) + _string(topic)
                              + _string('cdr') + struct.pack('<I', len(meta)) + meta)
             self._channel_records.append(record)
             self._chunk.add(record)
@@ -229,7 +238,7 @@ class McapWriter:
         """Write one serialized message."""
         channel = self.channel(topic, msgtype)
         self._chunk.add_message(channel, log_time_ns, _SINGLE.pack(
-            _MESSAGE, _PREFIX - 9 + len(data), channel, 0, log_time_ns, log_time_ns) + data)
+            MESSAGE, _PREFIX - 9 + len(data), channel, 0, log_time_ns, log_time_ns) + data)
         self._count(topic, channel, log_time_ns, log_time_ns, 1)
 
     def write_many(self, topic: str, msgtype: str, log_times_ns: Sequence[int] | np.ndarray,
@@ -271,7 +280,7 @@ class McapWriter:
         offset = stream.tell()
         head = (struct.pack('<QQQI', chunk.start, chunk.end, len(data), zlib.crc32(data))
                 + _string('zstd') + struct.pack('<Q', len(compressed)))
-        stream.write(struct.pack('<BQ', _CHUNK, len(head) + len(compressed)) + head)
+        stream.write(struct.pack('<BQ', CHUNK, len(head) + len(compressed)) + head)
         stream.write(compressed)
         length = stream.tell() - offset
         index_start = stream.tell()
@@ -282,10 +291,10 @@ class McapWriter:
             pairs = chunk.message_index(channel)
             body = struct.pack('<HI', channel, pairs.nbytes) + pairs.tobytes()
             offsets[channel] = position
-            indexes.append(_record(_MESSAGE_INDEX, body))
+            indexes.append(_record(MESSAGE_INDEX, body))
             position += len(indexes[-1])
         stream.write(b''.join(indexes))
-        self._chunk_indexes.append(_record(_CHUNK_INDEX, struct.pack(
+        self._chunk_indexes.append(_record(CHUNK_INDEX, struct.pack(
             '<QQQQ', chunk.start, chunk.end, offset, length) + _id_map(offsets)
             + struct.pack('<Q', position - index_start) + _string('zstd')
             + struct.pack('<QQ', len(compressed), len(data))))
@@ -304,30 +313,30 @@ class McapWriter:
         """The last chunk, the data end, the summary (as the ``mcap`` library writes it)."""
         self._write_chunk()
         stream = self._stream
-        stream.write(_record(_DATA_END, struct.pack('<I', 0)))
+        stream.write(_record(DATA_END, struct.pack('<I', 0)))
         summary_start = stream.tell()
         messages = sum(self._channel_counts.values())
-        statistics = _record(_STATISTICS, struct.pack(
+        statistics = _record(STATISTICS, struct.pack(
             '<QHIIIIQQ', messages, len(self._schemas), len(self._channels), 0, 0,
             len(self._chunk_indexes), self._first or 0, self._last)
             + _id_map({c: n for c, n in self._channel_counts.items() if n}))
-        groups = [(_SCHEMA, b''.join(self._schema_records)),
-                  (_CHANNEL, b''.join(self._channel_records)),
-                  (_STATISTICS, statistics),
-                  (_CHUNK_INDEX, b''.join(self._chunk_indexes)),
-                  (_ATTACHMENT_INDEX, b''), (_METADATA_INDEX, b'')]
+        groups = [(SCHEMA, b''.join(self._schema_records)),
+                  (CHANNEL, b''.join(self._channel_records)),
+                  (STATISTICS, statistics),
+                  (CHUNK_INDEX, b''.join(self._chunk_indexes)),
+                  (ATTACHMENT_INDEX, b''), (METADATA_INDEX, b'')]
         summary = b''
         offsets = b''
         for opcode, records in groups:
-            offsets += _record(_SUMMARY_OFFSET, struct.pack(
+            offsets += _record(SUMMARY_OFFSET, struct.pack(
                 '<BQQ', opcode, summary_start + len(summary), len(records)))
             summary += records
         summary_offset_start = summary_start + len(summary)
         summary += offsets
-        crc = zlib.crc32(struct.pack('<BQQQ', _FOOTER, 20, summary_start,
+        crc = zlib.crc32(struct.pack('<BQQQ', FOOTER, 20, summary_start,
                                      summary_offset_start), zlib.crc32(summary))
-        stream.write(summary + _record(_FOOTER, struct.pack(
-            '<QQI', summary_start, summary_offset_start, crc)) + _MAGIC)
+        stream.write(summary + _record(FOOTER, struct.pack(
+            '<QQI', summary_start, summary_offset_start, crc)) + MAGIC)
 
     def _profiles(self, topic: str) -> list[dict[str, Any]]:
         return [_qos_profile(LATCHED if topic in self.latched else STREAM)]
