@@ -18,7 +18,6 @@ import io
 import multiprocessing
 import os
 import signal
-import traceback
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
@@ -29,7 +28,7 @@ import numpy as np
 
 from .child import Child
 from .core.criteria import Criteria
-from .core.errors import StabilityMonitorError
+from .core.errors import StabilityMonitorError, describe
 from .core.events import Event
 from .core.params import Params
 from .figure import FigureData
@@ -223,12 +222,9 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
 
 
 def _describe(err: Exception) -> str:
-    if isinstance(err, FilesError):
+    if isinstance(err, FilesError):  # FilesProcess adds the prefix again
         return str(err).removeprefix('cannot write the analysis files: ')
-    if isinstance(err, StabilityMonitorError):
-        return str(err)
-    where = traceback.extract_tb(err.__traceback__)[-1]
-    return f'{type(err).__name__}: {err} ({Path(where.filename).name}:{where.lineno})'
+    return describe(err)
 
 
 class FilesProcess:

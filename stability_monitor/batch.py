@@ -19,7 +19,6 @@ import json
 import multiprocessing
 import os
 import time
-import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -28,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .core.errors import ConfigError, StabilityMonitorError
+from .core.errors import ConfigError, describe
 from .core.events import KINDS, Event, format_stamp
 from .core.params import as_flat, load_params
 from .quantities import POINTS
@@ -148,10 +147,8 @@ def analyze_one(bag: Path, out_dir: Path, params_path: Path, key: str, urdf: str
         summary = analyze(bag, load_params(params_path), out_dir=out_dir, urdf=urdf,
                           write_bag=write_bag, write_plot=write_plot,
                           files_process=files_process)
-    except StabilityMonitorError as err:
-        row['error'] = str(err)
     except Exception as err:  # a bag's failure is its row, not the batch's
-        row['error'] = f'{type(err).__name__}: {err} ({_where(err)})'
+        row['error'] = describe(err)
     else:
         row.update(samples=summary.samples, failed=summary.failed, events=len(summary.events))
         if summary.first_ns is not None and summary.last_ns is not None:
@@ -181,11 +178,6 @@ def analyze_one(bag: Path, out_dir: Path, params_path: Path, key: str, urdf: str
 def summary_was_partial(row: dict[str, Any]) -> bool:
     """A row with an error that still has analysed samples (a damaged bag)."""
     return bool(row['samples']) and row['failed'] < row['samples']
-
-
-def _where(err: BaseException) -> str:
-    frames = traceback.extract_tb(err.__traceback__)
-    return f'{Path(frames[-1].filename).name}:{frames[-1].lineno}' if frames else '?'
 
 
 def _done(out_dir: Path, key: str, bag: Path) -> dict[str, Any] | None:
