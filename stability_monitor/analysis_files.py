@@ -67,7 +67,6 @@ class FilesSpec:
         out_dir: Output folder (exists).
         params: Monitor parameters.
         urdf: The robot's URDF text (for the output bag's ``/tf`` and description).
-        contacts: Contact names, in the monitor's order.
         expected_rows: Rows at most (the bag's joint-state messages): the figure's buckets.
         write_bag: Write ``stability.mcap``.
         write_plot: Write ``stability.png``.
@@ -77,11 +76,15 @@ class FilesSpec:
     out_dir: Path
     params: Params
     urdf: str
-    contacts: tuple[str, ...]
     expected_rows: int
     write_bag: bool = True
     write_plot: bool = True
     title: str = ''
+
+    @property
+    def contacts(self) -> tuple[str, ...]:
+        """Contact names, in the parameters' (= the monitor's) order."""
+        return tuple(c.name for c in self.params.contacts)
 
 
 class FilesError(StabilityMonitorError):

@@ -124,16 +124,15 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
     with InputBag(bag_path, params) as bag:
         robot = load_robot(params, urdf, bag)
         total = bag.count(params.joint_states_topic)
-        contacts = tuple(c.name for c in params.contacts)
         # The files' process first: it starts while the monitor loads its kernels.
-        files = open_files(FilesSpec(out_dir, params, robot.urdf, contacts, total,
-                                     write_bag=write_bag, write_plot=write_plot,
-                                     title=bag_path.name),
-                           process=use_process(files_process, total), robot=robot,
+        spec = FilesSpec(out_dir, params, robot.urdf, total, write_bag=write_bag,
+                         write_plot=write_plot, title=bag_path.name)
+        files = open_files(spec, process=use_process(files_process, total), robot=robot,
                            fallback=files_process is None)
         try:
             monitor = StabilityMonitor(robot, params)
-            assert monitor.contact_names == contacts
+            contacts = monitor.contact_names
+            assert contacts == spec.contacts  # the files' columns
             table = ResultTable(contacts, capacity=total) if keep_table else None
             detector = EventDetector(params.events, contacts, monitor.support,
                                      monitor.mass * monitor.gravity)
