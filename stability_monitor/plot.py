@@ -16,10 +16,10 @@ import numpy as np
 from matplotlib.patches import Polygon
 
 from .core.events import KINDS, Event
-from .figure import FAR_OUTSIDE_M, MARGIN_FLOOR_MM, FigureData, envelope
+from .figure import FAR_OUTSIDE_M, MARGIN_FLOOR_MM, FigureData
 from .quantities import POINTS, by_name
 
-__all__ = ['envelope', 'plot_analysis']
+__all__ = ['plot_analysis']
 
 
 def _external_and_friction(axis: plt.Axes, data: FigureData) -> None:

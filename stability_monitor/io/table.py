@@ -116,12 +116,8 @@ class ResultTable:
 
     def add(self, criteria: Criteria, contact_names: tuple[str, ...]) -> None:
         """Append the rows of a batch of criteria."""
-        self.add_rows(criteria.stamp_ns.tolist(), *table_rows(criteria, contact_names,
-                                                             self.quantities))
-
-    def add_rows(self, stamps: list[int], rows: np.ndarray, active: list[str]) -> None:
-        """Append rows made by :func:`table_rows`."""
-        n = len(stamps)
+        rows, active = table_rows(criteria, contact_names, self.quantities)
+        n = len(criteria)
         start = len(self._stamps)
         if start + n > len(self._values):
             grown = np.full((max(2 * len(self._values), start + n), self._values.shape[1]),
@@ -129,7 +125,7 @@ class ResultTable:
             grown[:start] = self._values[:start]
             self._values = grown
         self._values[start:start + n] = rows
-        self._stamps.extend(stamps)
+        self._stamps.extend(criteria.stamp_ns.tolist())
         self._active.extend(active)
 
     def write_csv(self, path: Path) -> None:
