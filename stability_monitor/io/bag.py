@@ -162,17 +162,15 @@ class _IndexedMcap:
         """For a bag ``rosbags`` opened: this reader, or None when it does not apply."""
         try:
             import lz4.frame  # noqa: F401 - chunk decompression, installed with mcap
-            import yaml
             import zstandard  # noqa: F401
-
-            info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
-            info = info['rosbag2_bagfile_information']
-            files = [bag_dir / name for name in info['relative_file_paths']]
-            if (info['storage_identifier'] != 'mcap'
-                    or info.get('compression_mode') not in (None, '', 'none', 'NONE')
-                    or not all(f.suffix == '.mcap' and f.is_file() for f in files)):
-                return None
-        except Exception:  # no metadata, an unexpected layout: rosbags reads it
+        except ImportError:
+            return None
+        listed = _listed_mcap_files(bag_dir)
+        if listed is None:  # no metadata, an unexpected layout: rosbags reads it
+            return None
+        info, files = listed
+        if (info.get('storage_identifier') != 'mcap'
+                or info.get('compression_mode') not in (None, '', 'none', 'NONE')):
             return None
         return _IndexedMcap(files)
 
@@ -368,19 +366,29 @@ class _SalvagedMcap:
         pass
 
 
+def _listed_mcap_files(bag_dir: Path) -> tuple[dict[str, Any], list[Path]] | None:
+    """``metadata.yaml``'s bag information and the files it lists.
+
+    None without a readable metadata file, or when a listed file is missing or not MCAP.
+    """
+    try:
+        import yaml
+
+        text = (bag_dir / 'metadata.yaml').read_text()
+        info = yaml.safe_load(text)['rosbag2_bagfile_information']
+        files = [bag_dir / name for name in info['relative_file_paths']]
+    except Exception:  # missing or damaged
+        return None
+    if not all(f.suffix == '.mcap' and f.is_file() for f in files):
+        return None
+    return info, files
+
+
 def _mcap_files(bag_dir: Path) -> list[Path]:
     """The bag's MCAP files in recording order (``metadata.yaml`` order, else by split index)."""
-    metadata = bag_dir / 'metadata.yaml'
-    if metadata.exists():
-        try:
-            import yaml
-
-            info = yaml.safe_load(metadata.read_text())['rosbag2_bagfile_information']
-            files = [bag_dir / name for name in info['relative_file_paths']]
-            if all(f.suffix == '.mcap' and f.exists() for f in files):
-                return files
-        except Exception:  # a damaged metadata file: fall back to the folder listing
-            pass
+    listed = _listed_mcap_files(bag_dir)
+    if listed is not None:
+        return listed[1]
 
     def split_index(path: Path) -> tuple[int, str]:
         tail = path.stem.rsplit('_', 1)[-1]
