@@ -156,6 +156,7 @@ class StabilityMonitorNode(Node):
             types[stream.msgtype], f'~/{stream.topic}', copy(STREAM_QOS),
             qos_overriding_options=_OVERRIDABLE))
             for stream in streams([c.name for c in params.contacts])]
+        self._streams = [stream for stream, _ in self._outputs]  # row_values' order
         self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
                                                   copy(STREAM_QOS),
                                                   qos_overriding_options=_OVERRIDABLE)
@@ -363,11 +364,10 @@ class StabilityMonitorNode(Node):
         stamps = criteria.stamp_ns[rows]
         encoder = self._encoder
         outputs = self._outputs
-        published = [stream for stream, _ in outputs]
         for row, stamp in zip(rows, stamps.tolist(), strict=True):
             head = encoder.head(stamp)
-            for values, (_, publisher) in zip(row_values(criteria, row, published), outputs,
-                                              strict=True):
+            for values, (_, publisher) in zip(row_values(criteria, row, self._streams),
+                                              outputs, strict=True):
                 if values is not None:
                     publisher.publish(head + encoder.body(values))
         for row, stamp in zip(rows, stamps.tolist(), strict=True):
