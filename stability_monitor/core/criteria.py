@@ -204,7 +204,8 @@ def warm_up() -> bool:
     Returns:
         Whether it had to be compiled (nothing usable in the cache).
     """
-    compiled = (kernels.criteria_rows, kernels.contacts_row, kernels.normal_forces)
+    compiled = (kernels.criteria_rows, kernels.contacts_row, kernels.normal_forces,
+                kernels.first_order_step)
 
     def misses() -> int:
         return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
@@ -219,6 +220,7 @@ def warm_up() -> bool:
                          batch.single_sole)
     kernels.normal_forces(np.zeros((2, 1, 4, 4)), np.zeros((1, 6)), np.ones(1, dtype=np.bool_),
                           np.zeros(1))
+    kernels.first_order_step(np.zeros(3), 1e-3, 1e-2, np.zeros(3), np.zeros(3), True)
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from . import kernels
+
 
 class _FirstOrder:
     """The state shared by the filters below: a time constant and the last samples.
@@ -46,26 +48,26 @@ class Differentiator(_FirstOrder):
         """Add a sample and return the derivative estimate.
 
         Args:
-            x: Sample, any shape.
+            x: Sample, a vector.
             dt: Time since the previous sample [s]; ignored for the first one. A sample with
                 ``dt <= 0`` (duplicate stamp) leaves the estimate unchanged.
 
         Returns:
-            The derivative estimate [unit of x / s], or None until two samples were seen.
+            The derivative estimate [unit of x / s] (a new array, not the filter's
+            state), or None until two samples were seen.
         """
         if self._last is None:
             self._last = np.array(x, dtype=float)
             return None
         if dt <= 0.0:
-            return self._estimate
-        derivative = (x - self._last) / dt
-        self._last = np.array(x, dtype=float)
+            return None if self._estimate is None else self._estimate.copy()
         if self._estimate is None:
-            self._estimate = derivative
+            self._estimate = (x - self._last) / dt
+            self._last[...] = x
         else:
-            alpha = dt / (self.tau + dt)
-            self._estimate = self._estimate + alpha * (derivative - self._estimate)
-        return self._estimate
+            kernels.first_order_step(np.asarray(x, dtype=float), dt, self.tau, self._last,
+                                     self._estimate, True)
+        return self._estimate.copy()
 
 
 class MatchedLowPass(_FirstOrder):
@@ -82,17 +84,18 @@ class MatchedLowPass(_FirstOrder):
     """
 
     def update(self, x: np.ndarray, dt: float) -> np.ndarray:
-        """Add a sample ``x`` taken ``dt`` [s] after the previous one; the filtered value."""
+        """Add a vector ``x`` taken ``dt`` [s] after the previous one; the filtered value.
+
+        The value is a new array, not the filter's state.
+        """
         if self._last is None or self._estimate is None:
             self._last = np.array(x, dtype=float)
             self._estimate = self._last.copy()
-            return self._estimate
-        if dt <= 0.0:
-            return self._estimate
-        middle = 0.5 * (x + self._last)
-        self._last = np.array(x, dtype=float)
-        self._estimate = self._estimate + dt / (self.tau + dt) * (middle - self._estimate)
-        return self._estimate
+            return self._estimate.copy()
+        if dt > 0.0:
+            kernels.first_order_step(np.asarray(x, dtype=float), dt, self.tau, self._last,
+                                     self._estimate, False)
+        return self._estimate.copy()
 
 
 class ContactDetector:

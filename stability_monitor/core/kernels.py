@@ -505,6 +505,23 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
 
 # ----------------------------------------------------------------------- measured row
 @njit(cache=True)
+def first_order_step(x: np.ndarray, dt: float, tau: float, last: np.ndarray,
+                     estimate: np.ndarray, differentiate: bool) -> None:
+    """One step ``dt > 0`` of :mod:`.filters`' first-order filters, in place.
+
+    ``alpha = dt / (tau + dt)``; the input ``u`` is the backward difference
+    ``(x - last) / dt`` (``differentiate``) or the mean ``(x + last) / 2``; then
+    ``estimate += alpha (u - estimate)`` and ``last = x``. Element by element, the
+    operations of the numpy expressions it replaced, so the same bits.
+    """
+    alpha = dt / (tau + dt)
+    for j in range(x.size):
+        u = (x[j] - last[j]) / dt if differentiate else 0.5 * (x[j] + last[j])
+        estimate[j] = estimate[j] + alpha * (u - estimate[j])
+        last[j] = x[j]
+
+
+@njit(cache=True)
 def normal_forces(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
                   out: np.ndarray) -> np.ndarray:
     """Each contact's normal force: its force along its sole frame's z axis [N].
