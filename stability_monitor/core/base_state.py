@@ -22,11 +22,10 @@ unknown, so nothing that needs it is published.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .errors import InputError
 from .filters import Differentiator
 from .samples import OdometrySample
@@ -51,25 +50,25 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     Raises:
         InputError: NaN, implausible values, or a quaternion far from unit norm.
     """
-    values = [*odometry.position_in_world.tolist(), *odometry.orientation_in_world.tolist(),
-              *odometry.linear_velocity_in_base.tolist(),
-              *odometry.angular_velocity_in_base.tolist()]
-    if not all(map(math.isfinite, values)):
+    values = np.empty(13)
+    status, norm = kernels.odometry_values(
+        odometry.position_in_world, odometry.orientation_in_world,
+        odometry.linear_velocity_in_base, odometry.angular_velocity_in_base,
+        MAX_BASE_SPEED, values)
+    if status == 1:
         raise InputError('odometry holds NaN or Inf')
-    if max(map(abs, values)) > MAX_BASE_SPEED:
+    if status == 2:
         raise InputError('odometry beyond 1000 m or 1000 m/s: implausible')
-    x, y, z, w = values[3:7]
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if abs(norm - 1.0) > 1e-3:
+    if status == 3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
-    twist = np.array(values[7:])
+    pose, twist = values[:7], values[7:]
+    if twist_in_world or not frame_in_root.isIdentity():
+        x, y, z, w = pose[3:].tolist()
+        rotation = pin.Quaternion(w, x, y, z).matrix()
     if twist_in_world:
-        rotation = pin.Quaternion(w / norm, x / norm, y / norm, z / norm).matrix()
         twist = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:]])
     if frame_in_root.isIdentity():  # the odometry is of the root itself (the usual case)
-        pose = np.array([*values[:3], x / norm, y / norm, z / norm, w / norm])
         return pose, twist
-    rotation = pin.Quaternion(w / norm, x / norm, y / norm, z / norm).matrix()
     world_to_frame = pin.SE3(rotation, odometry.position_in_world)
     world_to_root = world_to_frame * frame_in_root.inverse()
     root_twist = frame_in_root.act(pin.Motion(twist[:3], twist[3:]))

@@ -505,6 +505,39 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
 
 # ----------------------------------------------------------------------- measured row
 @njit(cache=True)
+def odometry_values(position: np.ndarray, orientation: np.ndarray, linear: np.ndarray,
+                    angular: np.ndarray, limit: float, out: np.ndarray) -> tuple[int, float]:
+    """Check an odometry message's values and gather them, quaternion normalised.
+
+    ``out`` (13,) receives the position, the quaternion ``(x, y, z, w) / |q|`` and the
+    twist (linear, angular) when the values are usable.
+
+    Returns:
+        ``(status, |q|)``: status 0 usable, 1 NaN or Inf, 2 a value beyond ``limit`` in
+        magnitude, 3 ``|q|`` further than 1e-3 from 1.
+    """
+    finite = True
+    largest = 0.0
+    for part, start in ((position, 0), (orientation, 3), (linear, 7), (angular, 10)):
+        for j in range(part.size):
+            x = part[j]
+            out[start + j] = x
+            finite = finite and math.isfinite(x)
+            largest = max(largest, abs(x))
+    if not finite:
+        return 1, _NAN
+    if largest > limit:
+        return 2, _NAN
+    x, y, z, w = out[3], out[4], out[5], out[6]
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if abs(norm - 1.0) > 1e-3:
+        return 3, norm
+    for j in range(3, 7):
+        out[j] = out[j] / norm
+    return 0, norm
+
+
+@njit(cache=True)
 def first_order_step(x: np.ndarray, dt: float, tau: float, last: np.ndarray,
                      estimate: np.ndarray, differentiate: bool) -> None:
     """One step ``dt > 0`` of :mod:`.filters`' first-order filters, in place.
