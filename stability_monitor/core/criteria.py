@@ -205,7 +205,7 @@ def warm_up() -> bool:
         Whether it had to be compiled (nothing usable in the cache).
     """
     compiled = (kernels.criteria_rows, kernels.contacts_row, kernels.normal_forces,
-                kernels.first_order_step)
+                kernels.first_order_step, kernels.joint_vectors, kernels.odometry_values)
 
     def misses() -> int:
         return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
@@ -221,6 +221,15 @@ def warm_up() -> bool:
     kernels.normal_forces(np.zeros((2, 1, 4, 4)), np.zeros((1, 6)), np.ones(1, dtype=np.bool_),
                           np.zeros(1))
     kernels.first_order_step(np.zeros(3), 1e-3, 1e-2, np.zeros(3), np.zeros(3), True)
+    index = np.zeros(1, dtype=np.intp)
+    read_only = np.zeros(1)  # as decoded from a bag's buffer
+    read_only.flags.writeable = False
+    for positions in (np.zeros(1), read_only):
+        for velocities in (np.zeros(1), read_only):
+            kernels.joint_vectors(positions, velocities, index, index, index,
+                                  np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
+    kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                            np.zeros(3), 1.0, np.empty(13))
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))

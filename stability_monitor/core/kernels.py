@@ -505,6 +505,47 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
 
 # ----------------------------------------------------------------------- measured row
 @njit(cache=True)
+def joint_vectors(position: np.ndarray, velocity: np.ndarray, message_index: np.ndarray,
+                  idx_q: np.ndarray, idx_v: np.ndarray, unbounded: np.ndarray,
+                  q: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """A ``JointState``'s positions and velocities into Pinocchio's ``q`` and ``v``, in place.
+
+    Model joint ``j`` is the message's entry ``message_index[j]``: its angle goes to
+    ``q[idx_q[j]]``, or ``(cos, sin)`` of it to ``q[idx_q[j]:idx_q[j] + 2]`` for a
+    continuous joint, and its rate to ``v[idx_v[j]]``. An empty ``velocity`` leaves ``v``.
+
+    Returns:
+        The largest magnitude written into ``q`` and into ``v`` (0 for none), NaN when a
+        NaN was.
+    """
+    largest_q = 0.0
+    largest_v = 0.0
+    for j in range(message_index.size):
+        angle = position[message_index[j]]
+        k = idx_q[j]
+        if unbounded[j]:
+            q[k] = math.cos(angle)
+            q[k + 1] = math.sin(angle)
+            largest_q = _largest(_largest(largest_q, q[k]), q[k + 1])
+        else:
+            q[k] = angle
+            largest_q = _largest(largest_q, angle)
+        if velocity.size:
+            rate = velocity[message_index[j]]
+            v[idx_v[j]] = rate
+            largest_v = _largest(largest_v, rate)
+    return largest_q, largest_v
+
+
+@njit(cache=True)
+def _largest(largest: float, x: float) -> float:
+    """``max(largest, |x|)``, NaN once either is."""
+    if math.isnan(largest) or math.isnan(x):
+        return _NAN
+    return max(largest, abs(x))
+
+
+@njit(cache=True)
 def odometry_values(position: np.ndarray, orientation: np.ndarray, linear: np.ndarray,
                     angular: np.ndarray, limit: float, out: np.ndarray) -> tuple[int, float]:
     """Check an odometry message's values and gather them, quaternion normalised.

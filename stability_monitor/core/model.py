@@ -13,7 +13,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .errors import InputError, InputMismatchError, ModelError
+
+_NO_VALUES = np.zeros(0)
 
 #: Joint types whose configuration is one angle stored as (cos, sin) in Pinocchio.
 _UNBOUNDED = ('JointModelRUBX', 'JointModelRUBY', 'JointModelRUBZ', 'JointModelRUBP')
@@ -176,17 +179,18 @@ class RobotModel:
         self._maps[names] = mapping
         return mapping
 
-    def joint_configuration(self, mapping: JointMap, positions: np.ndarray,
-                            q: np.ndarray) -> None:
-        """Write joint angles [rad or m] from a message into ``q`` in place."""
-        angles = positions[mapping.message_index]
-        if mapping.unbounded.any():
-            plain = ~mapping.unbounded
-            q[mapping.idx_q[plain]] = angles[plain]
-            q[mapping.idx_q[mapping.unbounded]] = np.cos(angles[mapping.unbounded])
-            q[mapping.idx_q[mapping.unbounded] + 1] = np.sin(angles[mapping.unbounded])
-        else:
-            q[mapping.idx_q] = angles
+    def joint_vectors(self, mapping: JointMap, positions: np.ndarray,
+                      velocities: np.ndarray | None, q: np.ndarray,
+                      v: np.ndarray) -> tuple[float, float]:
+        """Write a message's joint angles [rad or m] into ``q``, rates into ``v``, in place.
+
+        ``velocities`` None leaves ``v``. Returns the largest magnitude written into each
+        (NaN when a NaN was), for the caller's plausibility checks.
+        """
+        return kernels.joint_vectors(
+            np.asarray(positions, dtype=float),
+            _NO_VALUES if velocities is None else np.asarray(velocities, dtype=float),
+            mapping.message_index, mapping.idx_q, mapping.idx_v, mapping.unbounded, q, v)
 
     def neutral(self) -> np.ndarray:
         """Neutral configuration (base at the origin, joints at zero)."""

@@ -248,23 +248,23 @@ class StabilityMonitor:
             raise InputError(f'joint_states has {len(joints.names)} names but '
                              f'{len(position)} positions')
         mapping = self.robot.joint_map(joints.names)
+        velocity = joints.velocity
+        velocity_count = 0 if velocity is None else len(velocity)
+        use_message = self.params.velocity_source != 'differentiate' and velocity_count > 0
+        velocity_fits = use_message and velocity_count == len(joints.names)
         q = self._neutral.copy()
-        self.robot.joint_configuration(mapping, np.asarray(position, dtype=float), q)
-        if not np.abs(q[7:]).max(initial=0.0) <= MAX_JOINT_POSITION:  # NaN fails too
+        v = np.zeros(model.nv)
+        largest_q, largest_v = self.robot.joint_vectors(
+            mapping, position, velocity if velocity_fits else None, q, v)
+        if not largest_q <= MAX_JOINT_POSITION:  # NaN fails too
             check_finite('joint_states positions', q)
             raise InputError(f'joint_states positions beyond {MAX_JOINT_POSITION:g}: '
                              'implausible, sample skipped')
-        v = np.zeros(model.nv)
-        velocity = joints.velocity
-        use_message = (self.params.velocity_source != 'differentiate'
-                       and velocity is not None and len(velocity) > 0)
         if use_message:
-            assert velocity is not None
-            if len(velocity) != len(joints.names):
+            if not velocity_fits:
                 raise InputError(f'joint_states has {len(joints.names)} names but '
-                                 f'{len(velocity)} velocities')
-            v[mapping.idx_v] = np.asarray(velocity, dtype=float)[mapping.message_index]
-            if not np.abs(v).max(initial=0.0) <= MAX_JOINT_VELOCITY:  # NaN fails too
+                                 f'{velocity_count} velocities')
+            if not largest_v <= MAX_JOINT_VELOCITY:  # NaN fails too
                 check_finite('joint_states velocities', v)
                 raise InputError(f'joint_states velocities beyond {MAX_JOINT_VELOCITY:g}: '
                                  'implausible, sample skipped')
