@@ -205,7 +205,8 @@ def warm_up() -> bool:
         Whether it had to be compiled (nothing usable in the cache).
     """
     compiled = (kernels.criteria_rows, kernels.contacts_row, kernels.normal_forces,
-                kernels.first_order_step, kernels.joint_vectors, kernels.odometry_values)
+                kernels.first_order_step, kernels.joint_vectors, kernels.odometry_values,
+                kernels.wrench_states, kernels.state_row)
 
     def misses() -> int:
         return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
@@ -230,6 +231,12 @@ def warm_up() -> bool:
                                   np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
     kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
                             np.zeros(3), 1.0, np.empty(13))
+    kernels.wrench_states(np.zeros((1, 6)), np.ones(1, dtype=np.bool_), 1.0, 1.0,
+                          np.zeros(1, dtype=np.int8))
+    kernels.state_row(0, 0, 0, np.zeros(1), np.zeros(1, dtype=np.bool_),
+                      np.zeros(1, dtype=np.int8), np.zeros(3), np.zeros(6), np.zeros(6), 1.0,
+                      True, True, batch.stamp_ns, batch.q, batch.flags, batch.active,
+                      batch.wrench_state, batch.com, batch.com_velocity, batch.hg, batch.dhg)
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))

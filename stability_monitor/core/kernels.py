@@ -30,6 +30,9 @@ from .flags import (
     FRI_OUTSIDE,
     NO_SUPPORT,
     OTHERS_UNKNOWN,
+    WRENCH_INVALID,
+    WRENCH_MISSING,
+    WRENCH_OK,
     ZMP_OUTSIDE,
     ZRAM_OUTSIDE,
 )
@@ -504,6 +507,53 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
 
 
 # ----------------------------------------------------------------------- measured row
+@njit(cache=True)
+def wrench_states(wrenches: np.ndarray, has_wrench: np.ndarray, max_force: float,
+                  max_torque: float, states: np.ndarray) -> None:
+    """Each contact's wrench state (:mod:`.flags` ``WRENCH_*``) into ``states`` (C,).
+
+    A wrench (``has_wrench``; ``wrenches`` (C, 6) force and moment) with a NaN, an
+    infinity, a force component beyond ``max_force`` or a moment component beyond
+    ``max_torque`` is invalid: it is no longer counted in ``has_wrench``.
+    """
+    for k in range(len(states)):
+        if not has_wrench[k]:
+            states[k] = WRENCH_MISSING
+            continue
+        usable = True
+        for j in range(6):
+            usable = usable and abs(wrenches[k, j]) <= (max_force if j < 3 else max_torque)
+        states[k] = WRENCH_OK if usable else WRENCH_INVALID
+        has_wrench[k] = usable
+
+
+@njit(cache=True)
+def state_row(i: int, stamp: int, flags: int, q: np.ndarray, active: np.ndarray,
+              states: np.ndarray, com: np.ndarray, hg: np.ndarray, dhg: np.ndarray,
+              mass: float, velocity_known: bool, acceleration_known: bool,
+              batch_stamp: np.ndarray, batch_q: np.ndarray, batch_flags: np.ndarray,
+              batch_active: np.ndarray, batch_states: np.ndarray, batch_com: np.ndarray,
+              batch_com_velocity: np.ndarray, batch_hg: np.ndarray,
+              batch_dhg: np.ndarray) -> None:
+    """Row ``i`` of a measured batch: the sample's state and Pinocchio's centroidal values.
+
+    ``hg`` (6,) is the centroidal momentum ``(m v_G, H_G)`` (Pinocchio's ``data.hg``),
+    ``dhg`` (6,) its rate ``(m a_G, Hdot_G)``; the CoM velocity is ``m v_G / m``. Without
+    known velocities ``H_G`` and ``v_G`` are NaN, without known accelerations the rate.
+    """
+    batch_stamp[i] = stamp
+    batch_q[i] = q
+    batch_flags[i] = flags
+    batch_active[i] = active
+    batch_states[i] = states
+    batch_com[i] = com
+    for j in range(3):
+        batch_hg[i, j] = hg[3 + j] if velocity_known else _NAN
+        batch_com_velocity[i, j] = hg[j] / mass if velocity_known else _NAN
+    for j in range(6):
+        batch_dhg[i, j] = dhg[j] if acceleration_known else _NAN
+
+
 @njit(cache=True)
 def joint_vectors(position: np.ndarray, velocity: np.ndarray, message_index: np.ndarray,
                   idx_q: np.ndarray, idx_v: np.ndarray, unbounded: np.ndarray,

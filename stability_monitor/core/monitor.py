@@ -8,7 +8,6 @@ the sample's header stamp.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,9 +22,6 @@ from .flags import (
     ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
     TIME_JUMP,
-    WRENCH_INVALID,
-    WRENCH_MISSING,
-    WRENCH_OK,
 )
 from .model import RobotModel, check_finite
 from .params import ContactParams, Params
@@ -109,6 +105,8 @@ class StabilityMonitor:
         self._placements = np.zeros((2, count, 4, 4))  # wrench frame, sole frame
         self._wrench_values = np.zeros((count, 6))
         self._has_wrench = np.zeros(count, dtype=bool)
+        self._wrench_frames = [0] * count  # the frame of each contact's wrench
+        self._wrench_state = np.zeros(count, dtype=np.int8)
         self._in_polygon = np.zeros(count, dtype=bool)
         self._normal_force = np.zeros(count)
         self._sole_sizes = np.array([c.sole_in_frame.shape[1] for c in self.contacts],
@@ -272,21 +270,10 @@ class StabilityMonitor:
             raise InputError('joint_states has no velocities (velocity_source: message)')
 
         # Wrenches are checked before any state changes.
-        wrench_of: list[WrenchSample | None] = []
-        wrench_state = []
-        for contact in self.contacts:
-            wrench = sample.wrenches.get(contact.params.name)
-            state = WRENCH_MISSING
-            if wrench is not None:
-                self._wrench_frame_id(contact, wrench.frame)
-                state = WRENCH_OK
-                values = [*wrench.force_in_frame.tolist(), *wrench.torque_in_frame.tolist()]
-                if not (all(map(math.isfinite, values))
-                        and max(map(abs, values[:3])) <= MAX_FORCE
-                        and max(map(abs, values[3:])) <= MAX_TORQUE):
-                    state, wrench = WRENCH_INVALID, None
-            wrench_of.append(wrench)
-            wrench_state.append(state)
+        self._load_wrenches([sample.wrenches.get(name) for name in self.contact_names])
+        wrench_state = self._wrench_state
+        kernels.wrench_states(self._wrench_values, self._has_wrench, MAX_FORCE, MAX_TORQUE,
+                              wrench_state)
 
         stance_mode = self.params.base.source == 'stance_foot'
         odometry = sample.odometry
@@ -318,19 +305,17 @@ class StabilityMonitor:
         # Contact states from the normal force along each contact frame's z axis. The
         # relative rotation of wrench frame and contact frame does not depend on the base.
         pin.forwardKinematics(model, data, q)  # frames: only those needed, one by one
-        self._place_contacts(wrench_of)
-        normal = kernels.normal_forces(self._placements, self._wrench_values,
-                                       self._has_wrench, self._normal_force).tolist()
+        self._place_contacts()
+        normal_force = kernels.normal_forces(self._placements, self._wrench_values,
+                                             self._has_wrench, self._normal_force).tolist()
+        has_wrench = self._has_wrench.tolist()
         active: list[bool] = []
-        normal_force: list[float] = []
-        for contact, wrench, fn in zip(self.contacts, wrench_of, normal, strict=True):
-            if wrench is None:  # missing, stale or invalid: the state is not known now
+        for contact, usable, fn in zip(self.contacts, has_wrench, normal_force, strict=True):
+            if not usable:  # missing, stale or invalid: the state is not known now
                 active.append(contact.detector.active)
-                normal_force.append(float('nan'))
                 if contact.params.support:
                     flags |= CONTACT_UNKNOWN
                 continue
-            normal_force.append(fn)
             active.append(contact.detector.update(fn))
 
         # Accelerations: differentiate the velocities (for the free-flyer, a = d/dt of the
@@ -351,9 +336,8 @@ class StabilityMonitor:
         self._last_stamp = stamp
         # A contact without a usable wrench is not reported active (its detector keeps the
         # last state for the hysteresis once wrenches come back).
-        reported = [is_active and wrench is not None
-                    for is_active, wrench in zip(active, wrench_of, strict=True)]
-        self.fill_row(batch, stamp, q, v, a, wrench_of, reported, flags, wrench_state,
+        reported = np.logical_and(active, self._has_wrench)
+        self.fill_row(batch, stamp, q, v, a, None, reported, flags, wrench_state,
                       stance_fixed=stance_mode, velocity_known=velocity_known,
                       placed=not stance_mode)  # the stance foot moved the base
         total = batch.contact_total[batch.size - 1]
@@ -362,34 +346,48 @@ class StabilityMonitor:
         else:
             self._contact_filter.reset()
 
-    def _place_contacts(self, wrenches: list[WrenchSample | None]) -> None:
-        """Each contact's wrench and its frames' placements into the kernels' arrays.
+    def _load_wrenches(self, wrenches: list[WrenchSample | None]) -> None:
+        """Each contact's wrench (None: none) and its frame into the kernels' arrays.
 
-        For a contact with a wrench: its wrench frame's and sole frame's placements in the
-        world, from the kinematics in ``self.data``.
+        Raises:
+            InputMismatchError: a wrench's frame is empty or not in the URDF.
+        """
+        has_wrench, values, frames = self._has_wrench, self._wrench_values, self._wrench_frames
+        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
+            has_wrench[k] = wrench is not None
+            if wrench is not None:
+                frames[k] = self._wrench_frame_id(contact, wrench.frame)
+                values[k, :3] = wrench.force_in_frame
+                values[k, 3:] = wrench.torque_in_frame
+
+    def _place_contacts(self, soles: np.ndarray | None = None) -> None:
+        """The placements in the world of each contact's frames, from ``self.data``.
+
+        Those of the wrench frame and the sole frame of a contact with a wrench (see
+        :meth:`_load_wrenches`), and of the sole frame of a contact in ``soles`` (C,).
         """
         model, data = self.model, self.data
         placements = self._placements
-        values, has_wrench = self._wrench_values, self._has_wrench
-        for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
-            has_wrench[k] = wrench is not None
-            if wrench is None:
-                continue
-            placements[0, k] = pin.updateFramePlacement(
-                model, data, contact.wrench_frames[wrench.frame]).homogeneous
-            placements[1, k] = pin.updateFramePlacement(model, data,
-                                                        contact.frame_id).homogeneous
-            values[k, :3] = wrench.force_in_frame
-            values[k, 3:] = wrench.torque_in_frame
+        for k, (contact, has_wrench) in enumerate(zip(self.contacts,
+                                                      self._has_wrench.tolist(), strict=True)):
+            if has_wrench:
+                placements[0, k] = pin.updateFramePlacement(
+                    model, data, self._wrench_frames[k]).homogeneous
+            if has_wrench or (soles is not None and soles[k]):
+                placements[1, k] = pin.updateFramePlacement(model, data,
+                                                            contact.frame_id).homogeneous
 
     def fill_row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
-              a: np.ndarray | None, wrenches: list[WrenchSample | None], active: list[bool],
-              flags: int, wrench_state: list[int], *, stance_fixed: bool = False,
-              velocity_known: bool = True, placed: bool = False) -> None:
+                 a: np.ndarray | None, wrenches: list[WrenchSample | None] | None,
+                 active: np.ndarray | list[bool], flags: int,
+                 wrench_state: np.ndarray | list[int], *, stance_fixed: bool = False,
+                 velocity_known: bool = True, placed: bool = False) -> None:
         """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
 
         The measurement of a known state (``q``, ``v``, ``a``; wrench frames checked by
         :meth:`check_wrench`); :meth:`measure` calls it after the estimation.
+
+        ``wrenches`` None: :meth:`_load_wrenches` ran for them already (:meth:`measure`).
 
         ``velocity_known`` false (differentiated joint velocities, first sample): ``v`` is
         a placeholder, so ``H_G``, the CoM velocity and the capture point are undefined.
@@ -398,40 +396,30 @@ class StabilityMonitor:
         (``base.source: stance_foot``), so in single support they are the FRI's
         reconstruction and it is not computed a second time.
 
-        ``placed``: :meth:`_place_contacts` ran for these ``q`` and ``wrenches`` already.
+        ``placed``: :meth:`_place_contacts` ran for these ``q`` and wrenches already.
         """
         model, data = self.model, self.data
         i = batch.size
         if a is None:
             flags |= ACCELERATION_UNKNOWN
             pin.computeCentroidalMomentum(model, data, q, v)
-            batch.dhg[i] = np.nan
         else:
             pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
-            batch.dhg[i] = data.dhg.vector
-        batch.stamp_ns[i] = stamp
-        batch.q[i] = q
-        batch.flags[i] = flags
-        batch.active[i] = active
-        batch.wrench_state[i] = wrench_state
-        batch.com[i] = data.com[0]
-        if velocity_known:
-            batch.hg[i] = data.hg.angular
-            batch.com_velocity[i] = data.hg.linear / self.mass
-        else:
-            batch.hg[i] = np.nan
-            batch.com_velocity[i] = np.nan
+        hg = data.hg.vector
+        kernels.state_row(
+            i, stamp, flags, q, np.asarray(active, dtype=bool),
+            np.asarray(wrench_state, dtype=np.int8), data.com[0], hg,
+            hg if a is None else data.dhg.vector, self.mass, velocity_known, a is not None,
+            batch.stamp_ns, batch.q, batch.flags, batch.active, batch.wrench_state,
+            batch.com, batch.com_velocity, batch.hg, batch.dhg)
         # The frame placements into arrays; the arithmetic in the compiled kernel.
+        if wrenches is not None:
+            self._load_wrenches(wrenches)
+        in_polygon = np.logical_and(active, self.support, out=self._in_polygon)
+        if flags & CONTACT_UNKNOWN:
+            in_polygon[:] = False
         if not placed:
-            self._place_contacts(wrenches)
-        in_polygon = self._in_polygon
-        unknown = bool(flags & CONTACT_UNKNOWN)
-        for k, (contact, wrench, is_active) in enumerate(zip(self.contacts, wrenches, active,
-                                                             strict=True)):
-            in_polygon[k] = is_active and contact.params.support and not unknown
-            if in_polygon[k] and wrench is None:  # (measure never asks for it)
-                self._placements[1, k] = pin.updateFramePlacement(
-                    model, data, contact.frame_id).homogeneous
+            self._place_contacts(in_polygon)
         supporting = kernels.contacts_row(
             i, self._placements, self._wrench_values, self._has_wrench, in_polygon,
             self._soles,
@@ -439,8 +427,7 @@ class StabilityMonitor:
             batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
             batch.single_sole)
         if supporting == 1 and a is not None:
-            stance = next(k for k, c in enumerate(self.contacts)
-                          if active[k] and c.params.support)
+            stance = int(np.flatnonzero(in_polygon)[0])
             anchor = self._stance_base.anchor
             if stance_fixed and anchor is not None and anchor[0] == stance:
                 batch.fri_wrench[i, :3] = data.dhg.linear + self._weight
