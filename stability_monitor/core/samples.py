@@ -3,6 +3,9 @@
 Messages become these plain records at the edge (the node's callbacks, the bag reader);
 :class:`~.session.InputSession` then pairs each joint-state sample with the odometry and
 wrenches of its stamp, exactly the same way live and offline.
+
+They are read-only by convention (nothing writes to a sample or its arrays once made),
+not frozen: a frozen dataclass's ``__init__`` costs 0.6 us more, five times a sample.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class JointStateSample:
     """One ``sensor_msgs/JointState``.
 
@@ -29,7 +32,7 @@ class JointStateSample:
     velocity: np.ndarray | None = None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class WrenchSample:
     """One ``geometry_msgs/WrenchStamped``: the wrench the environment exerts on the robot.
 
@@ -46,7 +49,7 @@ class WrenchSample:
     torque_in_frame: np.ndarray
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class OdometrySample:
     """One ``nav_msgs/Odometry`` of the base frame.
 
@@ -70,7 +73,7 @@ class OdometrySample:
     child_frame_id: str = ''
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Sample:
     """One time-aligned input of the monitor.
 

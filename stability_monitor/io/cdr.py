@@ -26,6 +26,7 @@ _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _F64x3 = struct.Struct('<3d')
 _F64x6 = struct.Struct('<6d')
+_F64x7 = struct.Struct('<7d')
 _EMPTY = np.zeros(0)
 
 
@@ -140,7 +141,8 @@ def decode_wrench_stamped(buf: bytes | memoryview) -> WrenchSample:
         values = _F64x6.unpack_from(buf, _align(pos, 8))
     except struct.error as err:
         raise CdrError(f'truncated WrenchStamped: {err}') from err
-    return WrenchSample(stamp, frame, np.array(values[:3]), np.array(values[3:]))
+    both = np.array(values)
+    return WrenchSample(stamp, frame, both[:3], both[3:])
 
 
 def decode_odometry(buf: bytes | memoryview) -> tuple[OdometrySample, str, str]:
@@ -157,13 +159,12 @@ def decode_odometry(buf: bytes | memoryview) -> tuple[OdometrySample, str, str]:
         stamp, frame, pos = _header(buf)
         child, pos = _string(buf, pos)
         pos = _align(pos, 8)
-        pose = np.frombuffer(buf, dtype='<f8', count=7, offset=pos)
-        pos += 8 * (7 + 36)
-        twist = np.frombuffer(buf, dtype='<f8', count=6, offset=pos)
-    except (struct.error, ValueError) as err:
+        # pose (7), its covariance (36), then the twist (6)
+        values = np.array(_F64x7.unpack_from(buf, pos) + _F64x6.unpack_from(buf, pos + 8 * 43))
+    except struct.error as err:
         raise CdrError(f'truncated Odometry: {err}') from err
-    sample = OdometrySample(stamp, pose[:3].copy(), pose[3:7].copy(), twist[:3].copy(),
-                            twist[3:6].copy(), frame, child)
+    sample = OdometrySample(stamp, values[:3], values[3:7], values[7:10], values[10:], frame,
+                            child)
     return sample, frame, child
 
 
