@@ -1,8 +1,10 @@
-"""``kernels.contacts_row`` (the monitor's per-sample contact arithmetic) against numpy.
+"""The monitor's per-sample kernels against numpy, Pinocchio and hand-made cases.
 
-The kernel replaced this numpy code in ``StabilityMonitor.fill_row``; both must give the
+``contacts_row`` replaced numpy code in ``StabilityMonitor.fill_row``; both must give the
 same rows bit for bit (so ``analyze``'s CSV did not change), on random placements,
-wrenches, missing wrenches and soles in and out of the polygon.
+wrenches, missing wrenches and soles in and out of the polygon. The joints' kernel is
+checked against Pinocchio's configuration (continuous joints as cos, sin), the filters'
+step against the numpy expressions it replaced.
 """
 
 from __future__ import annotations
@@ -119,3 +121,115 @@ def test_normal_forces_are_numpys_bit_for_bit() -> None:
                             if has[k] else np.nan)
         got = kernels.normal_forces(homogeneous, values, has, np.zeros(contacts))
         assert np.array(expected).tobytes() == got.tobytes()
+
+
+# ----------------------------------------------------------------- per-sample kernels
+_TWO_JOINTS = """<robot name="two">
+  <link name="base"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0"
+    ixz="0" iyz="0"/></inertial></link>
+  <link name="a"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0"
+    ixz="0" iyz="0"/></inertial></link>
+  <link name="b"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0"
+    ixz="0" iyz="0"/></inertial></link>
+  <joint name="wheel" type="continuous"><parent link="base"/><child link="a"/>
+    <axis xyz="0 0 1"/></joint>
+  <joint name="knee" type="revolute"><parent link="a"/><child link="b"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_joint_vectors_are_pinocchios_configuration(tmp_path) -> None:
+    """A continuous joint's angle goes in as (cos, sin): q is Pinocchio's ``integrate`` of
+    the angles from the neutral configuration; rates land at the joints' ``idx_v``."""
+    from stability_monitor.core import RobotModel
+
+    urdf = tmp_path / 'two.urdf'
+    urdf.write_text(_TWO_JOINTS)
+    robot = RobotModel(urdf)
+    model = robot.model
+    names = ('knee', 'other', 'wheel')  # message order differs from the model's
+    mapping = robot.joint_map(names)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        angles = rng.uniform(-7.0, 7.0, size=3)
+        rates = rng.normal(size=3)
+        q, v = robot.neutral(), np.zeros(model.nv)
+        largest_q, largest_v = robot.joint_vectors(mapping, angles, rates, q, v)
+        step = np.zeros(model.nv)
+        for name, angle, rate in zip(names, angles, rates, strict=True):
+            if name != 'other':
+                joint = model.joints[model.getJointId(name)]
+                step[joint.idx_v] = angle
+                assert v[joint.idx_v] == rate
+        expected = pin.integrate(model, pin.neutral(model), step)
+        np.testing.assert_allclose(q, expected, atol=1e-12)
+        assert largest_q == np.abs(q[7:]).max()
+        assert largest_v == max(abs(rates[0]), abs(rates[2]))
+    q, v = robot.neutral(), np.zeros(model.nv)
+    assert robot.joint_vectors(mapping, np.zeros(3), None, q, v) == (1.0, 0.0)
+    assert not v.any()  # no velocities: v untouched
+    for position, velocity in ((np.array([np.nan, 0.0, 0.0]), np.zeros(3)),
+                               (np.zeros(3), np.array([0.0, 0.0, np.nan]))):
+        q, v = robot.neutral(), np.zeros(model.nv)
+        largest = robot.joint_vectors(mapping, position, velocity, q, v)
+        assert np.isnan(largest[0]) == bool(np.isnan(position).any())
+        assert np.isnan(largest[1]) == bool(np.isnan(velocity).any())
+    # the unused message entry ('other') is never read, NaN or not
+    q, v = robot.neutral(), np.zeros(model.nv)
+    assert robot.joint_vectors(mapping, np.array([0.5, np.nan, 0.0]),
+                               np.array([0.0, np.nan, 0.0]), q, v) == (1.0, 0.0)
+
+
+def test_wrench_states() -> None:
+    from stability_monitor.core.flags import WRENCH_INVALID, WRENCH_MISSING, WRENCH_OK
+
+    values = np.array([[1.0, -2.0, 300.0, 0.1, 0.2, -0.3],  # fine
+                       [0.0, 0.0, 100.0, 0.0, 0.0, 0.0],  # not there
+                       [0.0, np.nan, 100.0, 0.0, 0.0, 0.0],
+                       [0.0, 0.0, np.inf, 0.0, 0.0, 0.0],
+                       [0.0, 0.0, -1001.0, 0.0, 0.0, 0.0],  # force beyond 1000
+                       [0.0, 0.0, 100.0, 0.0, 51.0, 0.0],  # moment beyond 50
+                       [1000.0, 0.0, 0.0, 0.0, 0.0, -50.0]])  # at the limits: fine
+    has = np.array([True, False, True, True, True, True, True])
+    states = np.zeros(len(has), dtype=np.int8)
+    kernels.wrench_states(values, has, 1000.0, 50.0, states)
+    assert states.tolist() == [WRENCH_OK, WRENCH_MISSING, WRENCH_INVALID, WRENCH_INVALID,
+                               WRENCH_INVALID, WRENCH_INVALID, WRENCH_OK]
+    assert has.tolist() == [True, False, False, False, False, False, True]
+
+
+def test_odometry_values() -> None:
+    out = np.empty(13)
+    turn = np.array([0.0, 0.0, np.sin(0.2), np.cos(0.2)])
+    status, norm = kernels.odometry_values(np.array([1.0, 2.0, 3.0]), 1.0005 * turn,
+                                           np.array([0.1, 0.2, 0.3]),
+                                           np.array([-0.1, -0.2, -0.3]), 1e3, out)
+    assert status == 0
+    assert norm == pytest.approx(1.0005)
+    np.testing.assert_allclose(out, [1, 2, 3, *turn, 0.1, 0.2, 0.3, -0.1, -0.2, -0.3],
+                               rtol=0, atol=1e-15)
+    position, quaternion, zero = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3)
+    assert kernels.odometry_values(np.array([0.0, np.nan, 0.0]), quaternion, zero, zero,
+                                   1e3, out)[0] == 1
+    assert kernels.odometry_values(position, quaternion, np.array([0.0, 0.0, np.inf]),
+                                   zero, 1e3, out)[0] == 1
+    assert kernels.odometry_values(position, quaternion, zero, np.array([0.0, 0.0, 1001.0]),
+                                   1e3, out)[0] == 2
+    status, norm = kernels.odometry_values(position, 1.01 * quaternion, zero, zero, 1e3, out)
+    assert status == 3
+    assert norm == pytest.approx(1.01)
+
+
+@pytest.mark.parametrize('differentiate', [True, False])
+def test_first_order_step_is_the_numpy_expression_bit_for_bit(differentiate: bool) -> None:
+    rng = np.random.default_rng(5)
+    tau = 1.0 / (2.0 * np.pi * 50.0)
+    for _ in range(100):
+        x, last, estimate = rng.normal(size=(3, 7)) * 10.0
+        dt = float(rng.uniform(1e-4, 1e-2))
+        u = (x - last) / dt if differentiate else 0.5 * (x + last)
+        expected = estimate + dt / (tau + dt) * (u - estimate)
+        kernels.first_order_step(x, dt, tau, last, estimate, differentiate)
+        assert estimate.tobytes() == expected.tobytes()
+        assert last.tobytes() == x.tobytes()
