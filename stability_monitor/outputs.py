@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -94,22 +95,31 @@ def row_values(criteria: Criteria, row: int, streams: Sequence[Stream]
     """Each stream's values at one row, as floats: :func:`stream_values` of that row.
 
     None where the stream is undefined (a value is NaN). For the node, which publishes
-    row by row: a few indexing operations per topic instead of whole-column arrays.
+    row by row: each array the streams read is turned into Python floats once for the
+    row (one ``tolist``), then the streams pick their values from those lists.
     """
+    rows: dict[str, Any] = {}
+
+    def row_of(name: str) -> Any:
+        found = rows.get(name)
+        if found is None:
+            found = rows[name] = getattr(criteria, name)[row].tolist()
+        return found
+
     out: list[list[float] | None] = []
     for stream in streams:
         quantity = stream.quantity
         k = stream.contact
         if quantity.kind == MARGIN:
             point = GROUND_POINTS.index(quantity.source)
-            vx, vy = criteria.margin_vectors[row, point].tolist()
-            row_data = [vx, vy, float(criteria.margins[row, point])]
+            vx, vy = row_of('margin_vectors')[point]
+            row_data = [vx, vy, row_of('margins')[point]]
         else:
-            data = np.asarray(getattr(criteria, quantity.source))[row]
-            row_data = (data if k < 0 else data[k]).reshape(-1).tolist()
+            data = row_of(quantity.source)
+            row_data = list(data if k < 0 else data[k])
             if quantity.kind == GROUND:
-                z = np.asarray(getattr(criteria, quantity.z_attribute))[row]
-                row_data.append(float(z if k < 0 else z[k]))
+                z = row_of(quantity.z_attribute)
+                row_data.append(z if k < 0 else z[k])
         out.append(row_data if all(map(math.isfinite, row_data)) else None)
     return out
 
