@@ -100,6 +100,20 @@ EVENT_ROWS = 50
 INPUT_SILENCE = 1.0
 
 
+def keeping_up(handed: tuple[int, int] | None, stamp_ns: int, now_ns: int) -> bool:
+    """Whether a node whose newest row is stamped ``stamp_ns`` at ``now_ns`` keeps up.
+
+    ``handed``: the stamp of the last row handed over and when (monotonic) [ns]. A node
+    that keeps up gets its joint states about as fast as their stamps advance; one that is
+    behind runs queued callbacks back to back, so its rows come faster than that: less
+    than half the stamps' time since the last rows it handed over. A stamp that went back
+    (a bag loop) or stood still counts as keeping up.
+    """
+    if handed is None:
+        return True
+    return now_ns - handed[1] >= (stamp_ns - handed[0]) // 2
+
+
 def _plain(value: Any) -> Any:
     """Parameter values as plain Python (rclpy gives array.array for numeric arrays)."""
     if isinstance(value, array.array):
@@ -137,6 +151,7 @@ class StabilityMonitorNode(Node):
         self._arrived = 0  # joint_states messages received
         self._rows = 0  # measured rows handed over by the session
         self._published = 0  # of those, published (publish_every)
+        self._handed: tuple[int, int] | None = None  # last row's stamp, monotonic ns at hand-over
         self.activity = False
         self._errors: dict[str, int] = {}
         self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
@@ -271,12 +286,16 @@ class StabilityMonitorNode(Node):
     def _on_odometry(self, raw: bytes) -> None:
         odometry = self._decoded(self._decoder.odometry, raw, 'odometry message dropped')
         if odometry is not None:
-            self.session.add_odometry(odometry, time.monotonic_ns())
+            now = time.monotonic_ns()
+            self.session.add_odometry(odometry, now)
+            self._hand_over(now)
 
     def _on_wrench(self, contact: str, raw: bytes) -> None:
         wrench = self._decoded(self._decoder.wrench, raw, f'{contact} wrench message dropped')
         if wrench is not None:
-            self.session.add_wrench(contact, wrench, time.monotonic_ns())
+            now = time.monotonic_ns()
+            self.session.add_wrench(contact, wrench, now)
+            self._hand_over(now)
 
     def _on_joints(self, raw: bytes) -> None:
         if self.session is not None:
@@ -284,7 +303,24 @@ class StabilityMonitorNode(Node):
             self._last_arrival = time.monotonic()
         joints = self._decoded(self._decoder.joints, raw, 'joint_states message dropped')
         if joints is not None:
-            self.session.add_joint_state(joints, time.monotonic_ns())
+            now = time.monotonic_ns()
+            self.session.add_joint_state(joints, now)
+            self._hand_over(now)
+
+    def _hand_over(self, now_ns: int) -> None:
+        """Publish the rows an input has just released, unless the node is catching up.
+
+        A node that keeps up publishes them at once: leaving them for the spin loop's idle
+        check would cost that check (an empty ``spin_once``: ~40 us of CPU, ~90 us of
+        latency) at every sample. One that is behind leaves them for the loop, which
+        computes them together once the executor is idle (:func:`.spinner.spin_monitor`).
+        Which rows are computed together never changes the results.
+        """
+        session = self.session
+        assert session is not None
+        rows = session.rows
+        if rows and keeping_up(self._handed, int(session.batch.stamp_ns[rows - 1]), now_ns):
+            session.flush()
 
     @property
     def pending(self) -> int:
@@ -316,6 +352,7 @@ class StabilityMonitorNode(Node):
     def _on_rows(self, criteria: Criteria, arrivals: list[int]) -> None:
         monitor = self.monitor
         assert monitor is not None
+        self._handed = (int(criteria.stamp_ns[-1]), time.monotonic_ns())
         first = self._rows
         self._rows += len(criteria)
         self._event_rows.append(EventRows.of(criteria))

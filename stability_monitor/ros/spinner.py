@@ -43,10 +43,11 @@ def spin_monitor(node: Any) -> None:
 
     A ``spin_once`` loop (``EventsExecutor.spin()`` is broken in rclpy 7.1.6). Each joint
     state is measured once the inputs of its cycle have come, or when the executor is
-    idle past its ``sync_timeout``; the criteria of the measured samples are computed and
-    published as soon as no input is waiting, so a node that keeps up publishes every
-    sample alone, and one that falls behind catches up by computing several together
-    (up to the node's batch; the results do not depend on the grouping).
+    idle past its ``sync_timeout``. A node that keeps up computes and publishes each
+    sample in the callback that released it (``StabilityMonitorNode._hand_over``); one
+    that falls behind leaves them, and this loop computes the samples measured meanwhile
+    together as soon as no input is waiting (up to the node's batch; the results do not
+    depend on the grouping).
     """
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
