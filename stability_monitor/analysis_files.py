@@ -1,9 +1,10 @@
-"""The files of an analysis, written batch by batch: ``stability.csv``, ``.mcap``, ``.png``.
+"""The files of an analysis, written batch by batch (``stability.csv``, ``.mcap``, ``.png``).
 
-:class:`AnalysisFiles` takes each batch of criteria as the session hands it over and
-writes its CSV rows and output-bag messages at once, and keeps what the figure needs
-(:class:`~stability_monitor.figure.FigureData`): nothing grows with the bag's length. The
-figure is drawn at :meth:`AnalysisFiles.close`.
+:class:`AnalysisFiles` takes each batch of criteria as the session hands it over, writes
+its CSV rows and output-bag messages at once, finds the events in it
+(:class:`~.core.events.EventDetector`), and keeps what the figure needs
+(:class:`~stability_monitor.figure.FigureData`): nothing grows with the bag's length but
+the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.close`.
 
 :class:`FilesProcess` does the same in a child process, so that on a machine with two
 cores the files are written while the next batches are measured: the criteria of each
@@ -18,7 +19,7 @@ import io
 import multiprocessing
 import os
 import signal
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -29,10 +30,10 @@ import numpy as np
 from .child import Child
 from .core.criteria import Criteria
 from .core.errors import StabilityMonitorError, describe
-from .core.events import Event
+from .core.events import Event, EventDetector
 from .core.params import Params
 from .figure import FigureData
-from .io.table import CsvWriter, csv_columns, table_rows
+from .io.table import CsvWriter, csv_columns, table_rows, write_events
 from .quantities import POINTS
 
 __all__ = ['AnalysisFiles', 'FilesError', 'FilesProcess', 'FilesSpec', 'FilesSummary',
@@ -49,6 +50,8 @@ class FilesSummary:
         min_margins: Each ground point's smallest finite margin [m] (None: never defined).
         bag: Path of ``stability.mcap``, or None.
         plot: Path of ``stability.png``, or None.
+        events: The events, in :meth:`.Event.order`.
+        events_csv: Path of ``events.csv`` (None until written).
     """
 
     rows: int = 0
@@ -57,6 +60,8 @@ class FilesSummary:
     min_margins: dict[str, float | None] = field(default_factory=dict)
     bag: Path | None = None
     plot: Path | None = None
+    events: list[Event] = field(default_factory=list)
+    events_csv: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,7 @@ class FilesSpec:
         params: Monitor parameters.
         urdf: The robot's URDF text (for the output bag's ``/tf`` and description).
         expected_rows: Rows at most (the bag's joint-state messages): the figure's buckets.
+        weight: The robot's weight ``m g`` [N] (the events' thresholds scale with it).
         write_bag: Write ``stability.mcap``.
         write_plot: Write ``stability.png``.
         title: The figure's title.
@@ -77,6 +83,7 @@ class FilesSpec:
     params: Params
     urdf: str
     expected_rows: int
+    weight: float
     write_bag: bool = True
     write_plot: bool = True
     title: str = ''
@@ -121,6 +128,8 @@ class AnalysisFiles:
 
             self.figure = FigureData(spec.contacts, self.columns, spec.expected_rows)
         self.summary = FilesSummary(min_margins={p.name: None for p in POINTS})
+        self.detector = EventDetector(spec.params.events, spec.contacts,
+                                      [c.support for c in spec.params.contacts], spec.weight)
         self._margin_columns = [self.columns.index(f'{p.csv}_margin') - 2 for p in POINTS]
         self.writer = None
         self.output = None
@@ -147,6 +156,7 @@ class AnalysisFiles:
         n = len(criteria)
         if not n:
             return
+        self.summary.events.extend(self.detector.add(criteria))
         rows, active = table_rows(criteria, self.spec.contacts)
         stamps = criteria.stamp_ns.tolist()
         self.csv.write(stamps, active, rows)
@@ -167,17 +177,26 @@ class AnalysisFiles:
         if self.output is not None:
             self.output.write(criteria, log_times)
 
-    def close(self, events: Sequence[Event]) -> FilesSummary:
-        """Finish the files; draw the figure (with ``events``) if there is a row."""
+    def close(self) -> FilesSummary:
+        """Finish the files.
+
+        The events still going on end; ``events.csv`` is written, and the figure if
+        there is a row.
+        """
+        summary = self.summary
+        summary.events.extend(self.detector.finish())
+        summary.events.sort(key=Event.order)  # one order, whatever the batches
         with _writing():
             self.abort()
-            if self.figure is not None and self.summary.rows:
+            summary.events_csv = self.spec.out_dir / 'events.csv'
+            write_events(summary.events_csv, summary.events)
+            if self.figure is not None and summary.rows:
                 from .plot import plot_analysis
 
                 plot = self.spec.out_dir / 'stability.png'
-                plot_analysis(self.figure, plot, title=self.spec.title, events=events)
-                self.summary.plot = plot
-        return self.summary
+                plot_analysis(self.figure, plot, title=self.spec.title, events=summary.events)
+                summary.plot = plot
+        return summary
 
     def abort(self) -> None:
         """Close the files as they are (after an error: no figure)."""
@@ -217,7 +236,7 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         result: Any = None
         if files is not None and not error:
             try:
-                result = files.close(message[1]) if kind == 'close' else files.abort()
+                result = files.close() if kind == 'close' else files.abort()
             except Exception as err:
                 error = _describe(err)
         outbox.send(('error', error) if error else ('done', result))
@@ -256,9 +275,9 @@ class FilesProcess:
         """Hand a batch to the child (blocks while the child is a pipe's worth behind)."""
         self._send(('add', criteria, log_times))
 
-    def close(self, events: Sequence[Event]) -> FilesSummary:
+    def close(self) -> FilesSummary:
         """Finish the files in the child; its summary."""
-        summary: FilesSummary = self._finish(('close', list(events)))
+        summary: FilesSummary = self._finish(('close',))
         return summary
 
     def abort(self) -> None:

@@ -23,10 +23,10 @@ from .core import (
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import ConfigError
-from .core.events import Event, EventDetector
+from .core.events import Event
 from .io.bag import InputBag
 from .io.output_bag import NODE_NAMESPACE
-from .io.table import ResultTable, write_events
+from .io.table import ResultTable
 
 __all__ = ['NODE_NAMESPACE', 'AnalysisSummary', 'analyze', 'load_robot']
 
@@ -125,8 +125,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         robot = load_robot(params, urdf, bag)
         total = bag.count(params.joint_states_topic)
         # The files' process first: it starts while the monitor loads its kernels.
-        spec = FilesSpec(out_dir, params, robot.urdf, total, write_bag=write_bag,
-                         write_plot=write_plot, title=bag_path.name)
+        spec = FilesSpec(out_dir, params, robot.urdf, total, robot.mass * params.gravity,
+                         write_bag=write_bag, write_plot=write_plot, title=bag_path.name)
         files = open_files(spec, process=use_process(files_process, total), robot=robot,
                            fallback=files_process is None)
         try:
@@ -134,16 +134,12 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             contacts = monitor.contact_names
             assert contacts == spec.contacts  # the files' columns
             table = ResultTable(contacts, capacity=total) if keep_table else None
-            detector = EventDetector(params.events, contacts, monitor.support,
-                                     monitor.mass * monitor.gravity)
-            events: list[Event] = []
             done = 0
 
             def sink(criteria: Criteria, log_times: list[int]) -> None:
                 nonlocal done
                 if table is not None:
                     table.add(criteria, contacts)
-                events.extend(detector.add(criteria))
                 problems.update(summarize(criteria, contacts))
                 files.add(criteria, log_times)
                 done += len(criteria)
@@ -164,16 +160,13 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         except BaseException:
             files.abort()
             raise
-        events.extend(detector.finish())
         failed = session.skipped
         damage = bag.damage
-    events.sort(key=Event.order)  # one order, whatever the batches
-    events_csv = out_dir / 'events.csv'
-    write_events(events_csv, events)
-    written = files.close(events)
+    written = files.close()
+    assert written.events_csv is not None
     return AnalysisSummary(samples=written.rows, failed=failed, problems=problems, table=table,
-                           csv=out_dir / 'stability.csv', events=events,
-                           events_csv=events_csv, bag=written.bag, plot=written.plot,
+                           csv=out_dir / 'stability.csv', events=written.events,
+                           events_csv=written.events_csv, bag=written.bag, plot=written.plot,
                            seconds=time.perf_counter() - started, damage=damage,
                            first_ns=written.first_ns, last_ns=written.last_ns,
                            min_margins=written.min_margins)
