@@ -427,12 +427,10 @@ class StabilityMonitor:
             batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
             batch.single_sole)
         if supporting == 1 and a is not None:
-            stance = int(np.flatnonzero(in_polygon)[0])
+            stance = int(in_polygon.argmax())  # the one sole in the polygon
             anchor = self._stance_base.anchor
             if stance_fixed and anchor is not None and anchor[0] == stance:
-                batch.fri_wrench[i, :3] = data.dhg.linear + self._weight
-                batch.fri_wrench[i, 3:6] = data.dhg.angular
-                batch.fri_wrench[i, 6:] = data.com[0]
+                self._fri_row(data, batch.fri_wrench[i])
             else:
                 batch.fri_wrench[i] = self._fri_wrench(q, v[6:], a[6:],
                                                        self.contacts[stance].frame_id)
@@ -456,8 +454,15 @@ class StabilityMonitor:
         v, a = fixed_frame_motion(self.model, data, q, joint_velocity, joint_acceleration,
                                   stance_frame_id)
         pin.computeCentroidalMomentumTimeVariation(self.model, data, q, v, a)
-        out = np.empty(9)
-        out[:3] = data.dhg.linear + self._weight
-        out[3:6] = data.dhg.angular
+        return self._fri_row(data, np.empty(9))
+
+    def _fri_row(self, data: pin.Data, out: np.ndarray) -> np.ndarray:
+        """The ground reaction, ``Hdot_G`` and CoM of ``data``'s motion into ``out`` (9,).
+
+        The reaction is ``m a_G + m g`` [N] (``data.dhg`` holds ``m a_G``), ``Hdot_G`` [N m]
+        about the CoM [m].
+        """
+        out[:6] = data.dhg.vector
+        out[:3] += self._weight
         out[6:] = data.com[0]
         return out
