@@ -313,17 +313,18 @@ def test_play_replays_a_killed_recording_up_to_the_damage(tmp_path: Path) -> Non
 
 
 def test_keeping_up_tells_a_backlog_from_a_live_stream() -> None:
-    """The node publishes in the callback while rows come about as fast as their stamps
-    advance, and leaves them for one computation together when it runs a backlog."""
+    """The node publishes in the callback while its joint states' callbacks run about as
+    fast as their stamps advance, and leaves the rows for one computation together when
+    it runs a backlog. Rows are (stamp, arrival of the joint state's callback)."""
     from stability_monitor.ros.node import keeping_up
 
     ms = 1_000_000
-    assert keeping_up(None, 5 * ms, 0)  # nothing handed over yet
-    handed = (100 * ms, 1_000 * ms)  # row stamped 100 ms handed over at 1 s (monotonic)
-    assert keeping_up(handed, 101 * ms, 1_001 * ms)  # the next period, a period later
-    assert keeping_up(handed, 101 * ms, 1_000 * ms + ms // 2)  # early by half a period
-    assert not keeping_up(handed, 101 * ms, 1_000 * ms + ms // 5)  # callbacks back to back
-    assert not keeping_up(handed, 150 * ms, 1_010 * ms)  # 50 ms of stamps in 10 ms
-    assert keeping_up(handed, 150 * ms, 1_030 * ms)  # caught up
-    assert keeping_up(handed, 100 * ms, 1_000 * ms)  # the same stamp
-    assert keeping_up(handed, 3 * ms, 1_000 * ms)  # time went back (a bag loop)
+    assert keeping_up(None, (5 * ms, 0))  # nothing handed over yet
+    handed = (100 * ms, 1_000 * ms)  # row stamped 100 ms, its callback at 1 s (monotonic)
+    assert keeping_up(handed, (101 * ms, 1_001 * ms))  # the next period, a period later
+    assert keeping_up(handed, (101 * ms, 1_000 * ms + 3 * ms // 4))  # a quarter early
+    assert not keeping_up(handed, (101 * ms, 1_000 * ms + ms // 2))  # back to back
+    assert not keeping_up(handed, (150 * ms, 1_035 * ms))  # 50 ms of stamps in 35 ms
+    assert keeping_up(handed, (150 * ms, 1_040 * ms))  # caught up
+    assert keeping_up(handed, (100 * ms, 1_000 * ms))  # the same stamp
+    assert keeping_up(handed, (3 * ms, 1_000 * ms))  # time went back (a bag loop)

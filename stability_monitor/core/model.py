@@ -16,7 +16,7 @@ import pinocchio as pin
 from . import kernels
 from .errors import InputError, InputMismatchError, ModelError
 
-_NO_VALUES = np.zeros(0)
+_NO_VALUES = np.zeros(0)  # the velocities of a message without any
 
 #: Joint types whose configuration is one angle stored as (cos, sin) in Pinocchio.
 _UNBOUNDED = ('JointModelRUBX', 'JointModelRUBY', 'JointModelRUBZ', 'JointModelRUBP')

@@ -203,6 +203,18 @@ class InputSession:
         """Rows measured but not yet handed to the sink."""
         return self.batch.size
 
+    @property
+    def newest_row(self) -> tuple[int, int] | None:
+        """The newest row not yet handed to the sink, as ``(stamp, arrival)`` [ns].
+
+        The arrival is its joint state's (what :meth:`add_joint_state` was given); None
+        when there is no such row.
+        """
+        batch = self.batch
+        if not batch.size:
+            return None
+        return int(batch.stamp_ns[batch.size - 1]), self._arrivals[-1]
+
     def deadline_ns(self) -> int | None:
         """When the oldest waiting joint state stops waiting (None: none waits)."""
         return self._pending[0].arrival + self._sync_ns if self._pending else None

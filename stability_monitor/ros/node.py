@@ -100,18 +100,19 @@ EVENT_ROWS = 50
 INPUT_SILENCE = 1.0
 
 
-def keeping_up(handed: tuple[int, int] | None, stamp_ns: int, now_ns: int) -> bool:
-    """Whether a node whose newest row is stamped ``stamp_ns`` at ``now_ns`` keeps up.
+def keeping_up(handed: tuple[int, int] | None, newest: tuple[int, int]) -> bool:
+    """Whether a node keeps up, from the newest row and the last one it handed over.
 
-    ``handed``: the stamp of the last row handed over and when (monotonic) [ns]. A node
-    that keeps up gets its joint states about as fast as their stamps advance; one that is
-    behind runs queued callbacks back to back, so its rows come faster than that: less
-    than half the stamps' time since the last rows it handed over. A stamp that went back
-    (a bag loop) or stood still counts as keeping up.
+    Each row is ``(stamp, arrival)``: its joint state's stamp and when its callback ran
+    (monotonic) [ns]. A node that keeps up runs the joint states' callbacks about as fast
+    as their stamps advance; one that is behind runs queued callbacks back to back, so
+    they come faster than that: in less than three quarters of the stamps' time (a node
+    catching up at 1.33 times real time or faster). A stamp that went back (a bag loop)
+    or stood still counts as keeping up.
     """
     if handed is None:
         return True
-    return now_ns - handed[1] >= (stamp_ns - handed[0]) // 2
+    return 4 * (newest[1] - handed[1]) >= 3 * (newest[0] - handed[0])
 
 
 def _plain(value: Any) -> Any:
@@ -151,7 +152,7 @@ class StabilityMonitorNode(Node):
         self._arrived = 0  # joint_states messages received
         self._rows = 0  # measured rows handed over by the session
         self._published = 0  # of those, published (publish_every)
-        self._handed: tuple[int, int] | None = None  # last row's stamp, monotonic ns at hand-over
+        self._handed: tuple[int, int] | None = None  # last row handed over: stamp, arrival
         self.activity = False
         self._errors: dict[str, int] = {}
         self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
@@ -286,16 +287,14 @@ class StabilityMonitorNode(Node):
     def _on_odometry(self, raw: bytes) -> None:
         odometry = self._decoded(self._decoder.odometry, raw, 'odometry message dropped')
         if odometry is not None:
-            now = time.monotonic_ns()
-            self.session.add_odometry(odometry, now)
-            self._hand_over(now)
+            self.session.add_odometry(odometry, time.monotonic_ns())
+            self._hand_over()
 
     def _on_wrench(self, contact: str, raw: bytes) -> None:
         wrench = self._decoded(self._decoder.wrench, raw, f'{contact} wrench message dropped')
         if wrench is not None:
-            now = time.monotonic_ns()
-            self.session.add_wrench(contact, wrench, now)
-            self._hand_over(now)
+            self.session.add_wrench(contact, wrench, time.monotonic_ns())
+            self._hand_over()
 
     def _on_joints(self, raw: bytes) -> None:
         if self.session is not None:
@@ -303,11 +302,10 @@ class StabilityMonitorNode(Node):
             self._last_arrival = time.monotonic()
         joints = self._decoded(self._decoder.joints, raw, 'joint_states message dropped')
         if joints is not None:
-            now = time.monotonic_ns()
-            self.session.add_joint_state(joints, now)
-            self._hand_over(now)
+            self.session.add_joint_state(joints, time.monotonic_ns())
+            self._hand_over()
 
-    def _hand_over(self, now_ns: int) -> None:
+    def _hand_over(self) -> None:
         """Publish the rows an input has just released, unless the node is catching up.
 
         A node that keeps up publishes them at once: leaving them for the spin loop's idle
@@ -318,8 +316,8 @@ class StabilityMonitorNode(Node):
         """
         session = self.session
         assert session is not None
-        rows = session.rows
-        if rows and keeping_up(self._handed, int(session.batch.stamp_ns[rows - 1]), now_ns):
+        newest = session.newest_row
+        if newest is not None and keeping_up(self._handed, newest):
             session.flush()
 
     @property
@@ -352,7 +350,7 @@ class StabilityMonitorNode(Node):
     def _on_rows(self, criteria: Criteria, arrivals: list[int]) -> None:
         monitor = self.monitor
         assert monitor is not None
-        self._handed = (int(criteria.stamp_ns[-1]), time.monotonic_ns())
+        self._handed = (int(criteria.stamp_ns[-1]), arrivals[-1])
         first = self._rows
         self._rows += len(criteria)
         self._event_rows.append(EventRows.of(criteria))
