@@ -62,10 +62,11 @@ def node():
     rclpy.try_shutdown(context=context)
 
 
-def _good(node, k: int) -> list[tuple[str, bytes]]:
-    """A consistent sample: standing posture, weight on both feet."""
+def _good(node, k: int, stamp: int | None = None) -> list[tuple[str, bytes]]:
+    """A consistent sample: standing posture, weight on both feet (stamped ``stamp``, by
+    default ``k`` ms after 1 s)."""
     robot = node.monitor.robot
-    stamp = 1_000_000_000 + k * 1_000_000
+    stamp = 1_000_000_000 + k * 1_000_000 if stamp is None else stamp
     names = robot.joint_names
     position = np.array([STANDING.get(n, 0.0) for n in names])
     force = np.array([0.0, 0.0, robot.mass * 9.81 / 2])
@@ -322,3 +323,45 @@ def test_silence_is_reported_then_cleared(node) -> None:
         assert diagnostics.published[-1][:2] == (0, 'running')
     finally:
         monitor_node._diagnostics_pub = saved
+
+
+def test_published_in_the_callback_while_keeping_up_together_when_behind(node) -> None:
+    """A node fed at its inputs' pace publishes each sample in the callback that released
+    it; fed a backlog (the same cycles back to back) it leaves the rows for one flush.
+    Either way every topic gets the same bytes."""
+    monitor_node, sinks = node
+    session = monitor_node.session
+    period = 10_000_000  # 100 Hz: a backlog's callbacks come far faster than its stamps
+    start = next(_EXAMPLE_START)
+
+    def cycles() -> list[list[tuple[str, bytes]]]:
+        return [_good(monitor_node, 0, start + k * period) for k in range(12)]
+
+    def published() -> list[list[bytes]]:
+        return [list(sink.data) for sink in sinks]
+
+    runs = []
+    for live in (True, False):
+        session.flush()
+        session.reset()
+        for sink in sinks:
+            sink.data.clear()
+        for k, cycle in enumerate(cycles()):
+            if live:
+                time.sleep(period * 1e-9)
+            for kind, raw in cycle:
+                if kind == 'joints':
+                    monitor_node._on_joints(raw)
+                elif kind == 'odom':
+                    monitor_node._on_odometry(raw)
+                else:
+                    monitor_node._on_wrench(f'{kind}_foot', raw)
+            if live:
+                assert monitor_node.pending == 0, k  # published at once
+        if not live:
+            assert monitor_node.pending >= 10  # left for the loop: computed together
+            monitor_node.flush()
+        runs.append(published())
+    assert runs[0] == runs[1]
+    assert all(len(topic) == 12 for topic in runs[0][:3])  # CoM, its velocity, ...
+
