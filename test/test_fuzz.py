@@ -356,10 +356,14 @@ def test_published_in_the_callback_while_keeping_up_together_when_behind(node) -
                     monitor_node._on_odometry(raw)
                 else:
                     monitor_node._on_wrench(f'{kind}_foot', raw)
-            if live:
+            if k == 0:
+                # The first row's stamp is far from the last test's (100 s later, or
+                # back): whatever was decided, the spin loop's idle flush publishes it.
+                monitor_node.flush()
+            elif live:
                 assert monitor_node.pending == 0, k  # published at once
         if not live:
-            assert monitor_node.pending >= 10  # left for the loop: computed together
+            assert monitor_node.pending == 11  # left for the loop: computed together
             monitor_node.flush()
         runs.append(published())
     assert runs[0] == runs[1]
