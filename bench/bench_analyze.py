@@ -14,7 +14,10 @@ measures, in the same run:
 * where the time goes: read + fast decode, per-sample measurement (Pinocchio, filters),
   the compiled criteria kernel, CSV writing, output-bag writing.
 
-Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``.
+Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``; with
+``--against TREE [--rounds 3]`` this tree and another one (a git worktree of an older
+commit) run in turn instead: the CLI and the per-sample stages of each, the comparison
+this machine's drift allows.
 """
 
 from __future__ import annotations
@@ -179,9 +182,10 @@ sys.exit(code)
 """
 
 
-def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float, float]:
+def cli(path: Path, params_file: Path, urdf: Path | None, tree: Path | None = None
+        ) -> tuple[float, float, float]:
     """Wall time [s] and peak RSS [MiB] of ``stability-monitor analyze`` in a fresh process,
-    and of its child writing the files (0 without one)."""
+    and of its child writing the files (0 without one); ``tree``: that tree's code."""
     folder = Path(tempfile.mkdtemp())
     command = [sys.executable, '-c', _CLI, 'analyze', str(path), '--params', str(params_file),
                '--out', str(folder / 'out')]
@@ -189,7 +193,7 @@ def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float,
         command += ['--urdf', str(urdf)]
     start = time.perf_counter()
     done = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                          text=True, check=False)
+                          text=True, check=False, env=_env(tree))
     seconds = time.perf_counter() - start
     shutil.rmtree(folder)
     if done.returncode:
@@ -198,6 +202,61 @@ def cli(path: Path, params_file: Path, urdf: Path | None) -> tuple[float, float,
     peak_kib = int(done.stderr.rsplit('VmHWM', 1)[1].split()[0])
     child_kib = int(done.stderr.rsplit('CHILD', 1)[1].split()[0])
     return seconds, peak_kib / 1024, child_kib / 1024
+
+
+def _env(tree: Path | None) -> dict[str, str] | None:
+    """The environment of a process running ``tree``'s code (None: this one's)."""
+    return None if tree is None else {**os.environ, 'PYTHONPATH': str(tree)}
+
+
+#: Reading + decoding and pairing + measuring, µs a sample, each the fastest of three
+#: passes; only APIs that older trees have too.
+_STAGES = """import sys, time
+from pathlib import Path
+from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
+from stability_monitor.io.bag import InputBag
+bag, params_file, urdf = sys.argv[1:4]
+params = load_params(params_file)
+robot = RobotModel(urdf or params.robot_description_file)
+read = measure = float('inf')
+for _ in range(3):
+    start = time.perf_counter()
+    with InputBag(Path(bag), params) as source:
+        events = list(source.events())
+    read = min(read, time.perf_counter() - start)
+    n = sum(e.kind == 'joints' for e in events)
+    session = InputSession(StabilityMonitor(robot, params), lambda c, a: None, capacity=n + 1)
+    start = time.perf_counter()
+    for event in events:
+        event.feed(session)
+    while session.waiting:
+        session.poll(session.deadline_ns())
+    measure = min(measure, time.perf_counter() - start)
+print(read / n * 1e6, measure / n * 1e6)
+"""
+
+
+def stages(path: Path, params_file: Path, urdf: Path | None, tree: Path) -> tuple[float, float]:
+    """(read + decode, pairing + measure) in µs a sample, with ``tree``'s code."""
+    done = subprocess.run([sys.executable, '-c', _STAGES, str(path), str(params_file),
+                           str(urdf or '')], capture_output=True, text=True, check=True,
+                          env=_env(tree))
+    read, measure = map(float, done.stdout.split())
+    return read, measure
+
+
+def alternate(name: str, path: Path, params_file: Path, urdf: Path | None, other: Path,
+              rounds: int) -> None:
+    """This tree and ``other`` in turn, ``rounds`` times: the CLI and the per-sample stages
+    (the machine's drift over minutes, 20-40 % here, hits both alike)."""
+    print(f'\n## {name}: this tree against {other}, alternated')
+    print('| tree | CLI, all outputs [s] | read + decode [µs] | pairing + measure [µs] |\n'
+          '|---|---|---|---|')
+    for _ in range(rounds):
+        for label, tree in (('this tree', ROOT), (str(other), other.resolve())):
+            seconds = cli(path, params_file, urdf, tree)[0]
+            read, measure = stages(path, params_file, urdf, tree)
+            print(f'| {label} | {seconds:.2f} | {read:.1f} | {measure:.1f} |', flush=True)
 
 
 def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
@@ -233,13 +292,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=60.0)
     parser.add_argument('--cache', type=Path, default=ROOT / 'bench' / '.cache')
+    parser.add_argument('--against', type=Path, metavar='TREE',
+                        help='another tree of the project (git worktree or archive): it and '
+                        'this one run in turn, --rounds times, instead')
+    parser.add_argument('--rounds', type=int, default=3)
     args = parser.parse_args()
+    report = run if args.against is None else (
+        lambda *bag: alternate(*bag, args.against, args.rounds))
     args.cache.mkdir(parents=True, exist_ok=True)
     ours = args.cache / f'sm_humanoid_{args.seconds:.0f}s'
     if not ours.exists():
         print(f'simulating {args.seconds:.0f} s of the humanoid into {ours} ...')
         humanoid_bag(ours, args.seconds)
-    run('sm_humanoid (23 joints)', ours, ROOT / 'config' / 'sm_humanoid.yaml', None)
+    report('sm_humanoid (23 joints)', ours, ROOT / 'config' / 'sm_humanoid.yaml', None)
     urdf = talos_urdf()
     if urdf is None:
         print('\n(Talos skipped: pip install example-robot-data)')
@@ -248,7 +313,7 @@ def main() -> None:
     if not talos.exists():
         talos_bag(talos, urdf, args.seconds)
     os.environ['TALOS_URDF'] = str(urdf)
-    run('Talos (44 joints)', talos, ROOT / 'config' / 'talos.yaml', urdf)
+    report('Talos (44 joints)', talos, ROOT / 'config' / 'talos.yaml', urdf)
 
 
 if __name__ == '__main__':

@@ -17,7 +17,10 @@ with the joint state first it includes the node waiting for the tick's other inp
 which the stamp pairing adds (at most ``sync_timeout``).
 
 All DDS traffic stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
-Run: ``python bench/bench_node.py [--seconds 30] [--rates 500 1000 2000]``.
+Run: ``python bench/bench_node.py [--seconds 30] [--rates 500 1000 2000]``; with
+``--against TREE [--rounds 3]`` the monitor of this tree and of another one (a git
+worktree of an older commit) run in turn instead, the comparison this machine's drift
+allows.
 """
 
 from __future__ import annotations
@@ -156,8 +159,12 @@ class Driver:
 
 
 def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
-            frames: tuple[str, str], *, joints_first: bool = False) -> dict[str, float]:
+            frames: tuple[str, str], *, joints_first: bool = False,
+            tree: Path | None = None) -> dict[str, float]:
+    """One run of a node (``tree``: the monitor from that tree of the project)."""
     env = dict(os.environ)
+    if tree is not None:
+        env['PYTHONPATH'] = str(tree)
     if kind == 'monitor':
         args = [sys.executable, '-m', 'stability_monitor.ros.node', '--ros-args',
                 '--params-file', str(params)]
@@ -190,10 +197,36 @@ def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
             'cpu': cpu}
 
 
+def _row(label: str, rate: float, r: dict[str, float]) -> str:
+    return (f'| {label} | {rate:.0f} | {r["rate"]:.0f} | {r["drops"]} '
+            f'({r["drops"] / r["sent"] * 100:.1f} %) | {r["p50"]:.2f} | {r["p99"]:.2f} | '
+            f'{r["cpu"]:.2f} |')
+
+
+def alternate(args: argparse.Namespace, urdf: Path, params: Path,
+              frames: tuple[str, str]) -> None:
+    """The monitor of this tree and of ``args.against`` in turn, both input orders: the
+    machine's drift over minutes (20-40 % here) hits both alike."""
+    trees = {'this tree': ROOT, str(args.against): args.against.resolve()}
+    for rate in args.rates:
+        for first in (False, True):
+            for _ in range(args.rounds):
+                for label, tree in trees.items():
+                    r = measure('monitor', rate, args.seconds, urdf, params, frames,
+                                joints_first=first, tree=tree)
+                    order = 'first' if first else 'last'
+                    print(_row(f'monitor ({label}), joint state {order}', rate, r),
+                          flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=30.0)
     parser.add_argument('--rates', type=float, nargs='+', default=[500.0, 1000.0, 2000.0])
+    parser.add_argument('--against', type=Path, metavar='TREE',
+                        help='another tree of the project (git worktree or archive): its '
+                        'monitor and this one run in turn, --rounds times, instead')
+    parser.add_argument('--rounds', type=int, default=3)
     args = parser.parse_args()
     name, urdf, params, frames = robot_setup()
     sys.setswitchinterval(1e-4)  # let the receiving thread in promptly
@@ -203,6 +236,9 @@ def main() -> None:
               f'{args.seconds:.0f} s per rate; ROS_DOMAIN_ID={DOMAIN}, localhost only')
         print('| node | rate [Hz] | processed [Hz] | drops | latency p50 [ms] | '
               'p99 [ms] | node CPU [cores] |\n|---|---|---|---|---|---|---|')
+        if args.against is not None:
+            alternate(args, urdf, params, frames)
+            return
         for rate in args.rates:
             for kind, first in (('relay', False), ('relay_io', False), ('monitor', False),
                                 ('monitor', True)):
@@ -211,9 +247,7 @@ def main() -> None:
                 label = {'relay': 'relay', 'relay_io': "relay, the monitor's inputs and "
                          'outputs'}.get(kind, f'{kind}, joint state '
                                               f'{"first" if first else "last"}')
-                print(f'| {label} | {rate:.0f} | {r["rate"]:.0f} | {r["drops"]} '
-                      f'({r["drops"] / r["sent"] * 100:.1f} %) | {r["p50"]:.2f} | '
-                      f'{r["p99"]:.2f} | {r["cpu"]:.2f} |', flush=True)
+                print(_row(label, rate, r), flush=True)
     finally:
         rclpy.try_shutdown()
 
