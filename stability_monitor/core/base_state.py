@@ -62,12 +62,13 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     if status == 3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
     pose, twist = values[:7], values[7:]
-    if twist_in_world or not frame_in_root.isIdentity():
+    of_root = frame_in_root.isIdentity()  # the odometry is of the root itself (usual)
+    if twist_in_world or not of_root:
         x, y, z, w = pose[3:].tolist()
         rotation = pin.Quaternion(w, x, y, z).matrix()
     if twist_in_world:
         twist = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:]])
-    if frame_in_root.isIdentity():  # the odometry is of the root itself (the usual case)
+    if of_root:
         return pose, twist
     world_to_frame = pin.SE3(rotation, odometry.position_in_world)
     world_to_root = world_to_frame * frame_in_root.inverse()

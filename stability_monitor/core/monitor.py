@@ -405,11 +405,10 @@ class StabilityMonitor:
             pin.computeCentroidalMomentum(model, data, q, v)
         else:
             pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
-        hg = data.hg.vector
-        kernels.state_row(
+        kernels.state_row(  # without accelerations, data.dhg is stale and not read
             i, stamp, flags, q, np.asarray(active, dtype=bool),
-            np.asarray(wrench_state, dtype=np.int8), data.com[0], hg,
-            hg if a is None else data.dhg.vector, self.mass, velocity_known, a is not None,
+            np.asarray(wrench_state, dtype=np.int8), data.com[0], data.hg.vector,
+            data.dhg.vector, self.mass, velocity_known, a is not None,
             batch.stamp_ns, batch.q, batch.flags, batch.active, batch.wrench_state,
             batch.com, batch.com_velocity, batch.hg, batch.dhg)
         # The frame placements into arrays; the arithmetic in the compiled kernel.
