@@ -79,16 +79,22 @@ def _good(node, k: int, stamp: int | None = None) -> list[tuple[str, bytes]]:
     ]
 
 
-def _feed(node, kind: str, raw: bytes) -> None:
+def _deliver(node, kind: str, raw: bytes) -> None:
+    """The message to the node's callback for its input."""
     if kind == 'joints':
         node._on_joints(raw)
-        if node.session.waiting:  # lacking joints, it waits for another publisher
-            time.sleep(node.params.sync_timeout)
-            node.poll()
     elif kind == 'odom':
         node._on_odometry(raw)
     else:
         node._on_wrench(f'{kind}_foot', raw)
+
+
+def _feed(node, kind: str, raw: bytes) -> None:
+    """The message delivered, then what the spin loop does when idle."""
+    _deliver(node, kind, raw)
+    if kind == 'joints' and node.session.waiting:  # lacking joints: waits for another
+        time.sleep(node.params.sync_timeout)  # publisher
+        node.poll()
     node.flush()
 
 
@@ -350,12 +356,7 @@ def test_published_in_the_callback_while_keeping_up_together_when_behind(node) -
             if live:
                 time.sleep(period * 1e-9)
             for kind, raw in cycle:
-                if kind == 'joints':
-                    monitor_node._on_joints(raw)
-                elif kind == 'odom':
-                    monitor_node._on_odometry(raw)
-                else:
-                    monitor_node._on_wrench(f'{kind}_foot', raw)
+                _deliver(monitor_node, kind, raw)
             if k == 0:
                 # The first row's stamp is far from the last test's (100 s later, or
                 # back): whatever was decided, the spin loop's idle flush publishes it.
