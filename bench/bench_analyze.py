@@ -16,7 +16,8 @@ measures, in the same run:
 
 Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``; with
 ``--against TREE [--rounds 3]`` this tree and another one (a git worktree of an older
-commit) run in turn instead: the CLI and the per-sample stages of each, the comparison
+commit, recent enough to run this file) run in turn instead: the CLI and the per-sample
+stages of each, the comparison
 this machine's drift allows.
 """
 
@@ -29,7 +30,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -38,6 +41,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from stability_monitor.analyze import analyze
 from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
+from stability_monitor.core.params import Params
 from stability_monitor.io import messages
 from stability_monitor.io.bag import (
     JOINT_STATE,
@@ -128,27 +132,49 @@ def baseline(path: Path) -> tuple[float, int]:
     return time.perf_counter() - start, samples
 
 
-def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, float]:
-    """Seconds spent in each stage of analyze, measured stage by stage."""
+@dataclass
+class Measured:
+    """A bag read and measured, each stage timed; ``session`` holds the measured rows."""
+
+    read_s: float
+    measure_s: float
+    samples: int
+    robot: RobotModel
+    params: Params
+    session: InputSession
+    kept: list[tuple[Any, list[int]]]
+
+
+def read_and_measure(path: Path, params_file: Path, urdf: Path | None) -> Measured:
+    """Read + decode every input, then pair and measure them, without the criteria."""
     params = load_params(params_file)
-    out: dict[str, float] = {}
     start = time.perf_counter()
     with InputBag(path, params) as bag:
         events = list(bag.events())
-    out['read + fast decode'] = time.perf_counter() - start
+    read_s = time.perf_counter() - start
     robot = RobotModel(urdf or Path(params.robot_description_file))
-    monitor = StabilityMonitor(robot, params)
     n = sum(e.kind == 'joints' for e in events)
-    kept: list[tuple[object, list[int]]] = []
-    session = InputSession(monitor, lambda c, a: kept.append((c, a)), capacity=n + 1)
-    # capacity n + 1: the kernel runs once, at the flush below, not inside the loop
+    kept: list[tuple[Any, list[int]]] = []
+    # capacity n + 1: the kernel runs once, at the caller's flush, not inside the loop
+    session = InputSession(StabilityMonitor(robot, params),
+                           lambda c, a: kept.append((c, a)), capacity=n + 1)
     start = time.perf_counter()
     for event in events:
         event.feed(session)
     while session.waiting:  # the last joint states, without computing the criteria
         session.poll(session.deadline_ns())
-    out['pairing + measure (per sample: mapping, base, filters, Pinocchio, FRI)'] = \
-        time.perf_counter() - start
+    return Measured(read_s, time.perf_counter() - start, n, robot, params, session, kept)
+
+
+def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, float]:
+    """Seconds spent in each stage of analyze, measured stage by stage."""
+    measured = read_and_measure(path, params_file, urdf)
+    robot, params, session, kept = (measured.robot, measured.params, measured.session,
+                                    measured.kept)
+    monitor, n = session.monitor, measured.samples
+    out = {'read + fast decode': measured.read_s,
+           'pairing + measure (per sample: mapping, base, filters, Pinocchio, FRI)':
+           measured.measure_s}
     start = time.perf_counter()
     session.flush()
     criteria, log_times = kept[0]
@@ -209,40 +235,20 @@ def _env(tree: Path | None) -> dict[str, str] | None:
     return None if tree is None else {**os.environ, 'PYTHONPATH': str(tree)}
 
 
-#: Reading + decoding and pairing + measuring, µs a sample, each the fastest of three
-#: passes; only APIs that older trees have too.
-_STAGES = """import sys, time
-from pathlib import Path
-from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
-from stability_monitor.io.bag import InputBag
-bag, params_file, urdf = sys.argv[1:4]
-params = load_params(params_file)
-robot = RobotModel(urdf or params.robot_description_file)
-read = measure = float('inf')
-for _ in range(3):
-    start = time.perf_counter()
-    with InputBag(Path(bag), params) as source:
-        events = list(source.events())
-    read = min(read, time.perf_counter() - start)
-    n = sum(e.kind == 'joints' for e in events)
-    session = InputSession(StabilityMonitor(robot, params), lambda c, a: None, capacity=n + 1)
-    start = time.perf_counter()
-    for event in events:
-        event.feed(session)
-    while session.waiting:
-        session.poll(session.deadline_ns())
-    measure = min(measure, time.perf_counter() - start)
-print(read / n * 1e6, measure / n * 1e6)
-"""
-
-
 def stages(path: Path, params_file: Path, urdf: Path | None, tree: Path) -> tuple[float, float]:
-    """(read + decode, pairing + measure) in µs a sample, with ``tree``'s code."""
-    done = subprocess.run([sys.executable, '-c', _STAGES, str(path), str(params_file),
+    """(read + decode, pairing + measure) in µs a sample, each the fastest of three passes,
+    with ``tree``'s code (this file run by it: a tree recent enough for its imports)."""
+    done = subprocess.run([sys.executable, __file__, '--stages', str(path), str(params_file),
                            str(urdf or '')], capture_output=True, text=True, check=True,
                           env=_env(tree))
     read, measure = map(float, done.stdout.split())
     return read, measure
+
+
+def _print_stages(path: Path, params_file: Path, urdf: Path | None) -> None:
+    runs = [read_and_measure(path, params_file, urdf) for _ in range(3)]
+    n = runs[0].samples
+    print(min(r.read_s for r in runs) / n * 1e6, min(r.measure_s for r in runs) / n * 1e6)
 
 
 def alternate(name: str, path: Path, params_file: Path, urdf: Path | None, other: Path,
@@ -296,7 +302,13 @@ def main() -> None:
                         help='another tree of the project (git worktree or archive): it and '
                         'this one run in turn, --rounds times, instead')
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--stages', nargs=3, metavar=('BAG', 'PARAMS', 'URDF'),
+                        help=argparse.SUPPRESS)  # stages() of another tree
     args = parser.parse_args()
+    if args.stages is not None:
+        bag, params_file, urdf = args.stages
+        _print_stages(Path(bag), Path(params_file), Path(urdf) if urdf else None)
+        return
     report = run if args.against is None else (
         lambda *bag: alternate(*bag, args.against, args.rounds))
     args.cache.mkdir(parents=True, exist_ok=True)
