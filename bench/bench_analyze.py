@@ -17,8 +17,7 @@ measures, in the same run:
 Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``; with
 ``--against TREE [--rounds 3]`` this tree and another one (a git worktree of an older
 commit, recent enough to run this file) run in turn instead: the CLI and the per-sample
-stages of each, the comparison
-this machine's drift allows.
+stages of each, the comparison this machine's drift allows.
 """
 
 from __future__ import annotations
