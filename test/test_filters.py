@@ -1,11 +1,12 @@
-"""The causal differentiator's lag, measured, and contact hysteresis."""
+"""The causal differentiator's lag, measured, and contact detection's hysteresis."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from stability_monitor.core.filters import ContactDetector, Differentiator
+from stability_monitor.core import kernels
+from stability_monitor.core.filters import Differentiator
 
 
 def _lag_on_sine(cutoff: float, rate: float, frequency: float) -> float:
@@ -58,7 +59,28 @@ def test_duplicate_stamp_and_reset() -> None:
 
 
 def test_contact_hysteresis() -> None:
-    contact = ContactDetector(threshold=30.0, release_ratio=0.5)
-    forces = [0, 20, 31, 25, 16, 14, 29, 31]
-    states = [contact.update(f) for f in forces]
-    assert states == [False, False, True, True, True, False, False, True]
+    """Active above the threshold, released below the release force; a contact without a
+    wrench keeps its state for later but is not reported, and makes a support contact's
+    state unknown."""
+    placements = np.zeros((2, 2, 4, 4))
+    placements[:] = np.eye(4)  # wrench frame = sole frame: the normal force is f_z
+    placements[0, 1, :3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]  # contact 1: f_y is normal
+    thresholds, releases = np.array([30.0, 10.0]), np.array([15.0, 5.0])
+    support = np.array([True, False])
+    state = np.zeros(2, dtype=bool)
+    normal, reported = np.zeros(2), np.zeros(2, dtype=bool)
+    wrenches = np.zeros((2, 6))
+    forces = [0, 20, 31, 25, 16, 14, 29, 31, None, 14, 31]
+    expected_state = [False, False, True, True, True, False, False, True, True, False, True]
+    for force, want in zip(forces, expected_state, strict=True):
+        has = np.array([force is not None, True])
+        wrenches[0, 2] = 0.0 if force is None else force
+        wrenches[1, 1] = 6.0  # contact 1: f_y, rotated onto its sole normal
+        unknown = kernels.contact_states(placements, wrenches, has, thresholds, releases,
+                                         support, state, normal, reported)
+        assert state[0] == want
+        assert reported[0] == (want and force is not None)
+        assert unknown == (force is None)
+        assert np.isnan(normal[0]) == (force is None)
+        assert normal[1] == 6.0
+        assert not state[1]  # never above its 10 N threshold

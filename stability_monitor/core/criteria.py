@@ -204,23 +204,27 @@ def warm_up() -> bool:
     Returns:
         Whether it had to be compiled (nothing usable in the cache).
     """
-    compiled = (kernels.criteria_rows, kernels.contacts_row, kernels.normal_forces,
+    compiled = (kernels.criteria_rows, kernels.measured_row, kernels.contact_states,
                 kernels.first_order_step, kernels.joint_vectors, kernels.odometry_values,
-                kernels.wrench_states, kernels.state_row)
+                kernels.wrench_states)
 
     def misses() -> int:
         return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
 
     before = misses()
     batch = MeasuredBatch(1, 1, 1)
-    kernels.contacts_row(0, np.zeros((2, 1, 4, 4)), np.zeros((1, 6)),
-                         np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
-                         np.zeros((1, 2, 1)), np.ones(1, dtype=np.int64), batch.force,
-                         batch.torque, batch.origin, batch.contact_total, batch.plane_point,
-                         batch.plane_normal, batch.sole_xy, batch.sole_count,
-                         batch.single_sole)
-    kernels.normal_forces(np.zeros((2, 1, 4, 4)), np.zeros((1, 6)), np.ones(1, dtype=np.bool_),
-                          np.zeros(1))
+    placements, wrenches = np.zeros((2, 1, 4, 4)), np.zeros((1, 6))
+    flag = np.zeros(1, dtype=np.bool_)
+    kernels.contact_states(placements, wrenches, flag, np.zeros(1), np.zeros(1), flag, flag,
+                           np.zeros(1), flag)
+    kernels.measured_row(0, 0, 0, np.zeros(1), flag, np.zeros(1, dtype=np.int8), np.zeros(3),
+                         np.zeros(6), np.zeros(6), 1.0, True, True, placements, wrenches, flag,
+                         flag, np.zeros((1, 2, 1)), np.ones(1, dtype=np.int64), flag,
+                         batch.stamp_ns, batch.q, batch.flags, batch.active,
+                         batch.wrench_state, batch.com, batch.com_velocity, batch.hg,
+                         batch.dhg, batch.fri_wrench, batch.force, batch.torque, batch.origin,
+                         batch.contact_total, batch.plane_point, batch.plane_normal,
+                         batch.sole_xy, batch.sole_count, batch.single_sole)
     kernels.first_order_step(np.zeros(3), 1e-3, 1e-2, np.zeros(3), np.zeros(3), True)
     index = np.zeros(1, dtype=np.intp)
     read_only = np.zeros(1)  # as decoded from a bag's buffer
@@ -233,10 +237,6 @@ def warm_up() -> bool:
                             np.zeros(3), 1.0, np.empty(13))
     kernels.wrench_states(np.zeros((1, 6)), np.ones(1, dtype=np.bool_), 1.0, 1.0,
                           np.zeros(1, dtype=np.int8))
-    kernels.state_row(0, 0, 0, np.zeros(1), np.zeros(1, dtype=np.bool_),
-                      np.zeros(1, dtype=np.int8), np.zeros(3), np.zeros(6), np.zeros(6), 1.0,
-                      True, True, batch.stamp_ns, batch.q, batch.flags, batch.active,
-                      batch.wrench_state, batch.com, batch.com_velocity, batch.hg, batch.dhg)
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))

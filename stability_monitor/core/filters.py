@@ -1,4 +1,7 @@
-"""Causal estimators: a filtered differentiator and contact detection with hysteresis."""
+"""Causal estimators: a filtered differentiator and its matched low-pass.
+
+Contact detection (thresholds with hysteresis) is :func:`.kernels.contact_states`.
+"""
 
 from __future__ import annotations
 
@@ -96,32 +99,3 @@ class MatchedLowPass(_FirstOrder):
             kernels.first_order_step(np.asarray(x, dtype=float), dt, self.tau, self._last,
                                      self._estimate, False)
         return self._estimate.copy()
-
-
-class ContactDetector:
-    """Contact state from the normal force, with hysteresis.
-
-    The contact becomes active when the normal force exceeds ``threshold`` and is released
-    when it falls below ``release_ratio * threshold``.
-
-    Args:
-        threshold: Normal force that makes the contact active [N].
-        release_ratio: Fraction of ``threshold`` below which it is released, in (0, 1].
-    """
-
-    def __init__(self, threshold: float, release_ratio: float) -> None:
-        self.threshold = threshold
-        self.release = threshold * release_ratio
-        self.active = False
-
-    def reset(self) -> None:
-        """Back to the inactive state."""
-        self.active = False
-
-    def update(self, normal_force: float) -> bool:
-        """Update with the normal force [N] (positive: pushing the robot away from the surface)."""
-        if self.active:
-            self.active = normal_force >= self.release
-        else:
-            self.active = normal_force > self.threshold
-        return self.active

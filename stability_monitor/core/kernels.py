@@ -665,6 +665,76 @@ def normal_forces(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.n
 
 
 @njit(cache=True)
+def contact_states(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
+                   thresholds: np.ndarray, releases: np.ndarray, support: np.ndarray,
+                   state: np.ndarray, normal_force: np.ndarray, reported: np.ndarray) -> bool:
+    """Each contact's state from its normal force, with hysteresis, in place.
+
+    A contact becomes active when its normal force (:func:`normal_forces`, into
+    ``normal_force``) exceeds ``thresholds[k]`` and is released when it falls below
+    ``releases[k]`` [N]. ``state`` (C,) holds the hysteresis: a contact without a usable
+    wrench keeps its state, for when wrenches come back, but is not ``reported`` active
+    (its state is not known now).
+
+    Returns:
+        Whether a support contact's state is unknown (it has no usable wrench).
+    """
+    normal_forces(placements, wrenches, has_wrench, normal_force)
+    unknown = False
+    for k in range(state.size):
+        if not has_wrench[k]:
+            reported[k] = False
+            unknown = unknown or support[k]
+            continue
+        if state[k]:
+            state[k] = normal_force[k] >= releases[k]
+        else:
+            state[k] = normal_force[k] > thresholds[k]
+        reported[k] = state[k]
+    return unknown
+
+
+@njit(cache=True)
+def measured_row(i: int, stamp: int, flags: int, q: np.ndarray, reported: np.ndarray,
+                 states: np.ndarray, com: np.ndarray, hg: np.ndarray, dhg: np.ndarray,
+                 mass: float, velocity_known: bool, acceleration_known: bool,
+                 placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
+                 support: np.ndarray, soles: np.ndarray, sole_sizes: np.ndarray,
+                 in_polygon: np.ndarray, batch_stamp: np.ndarray, batch_q: np.ndarray,
+                 batch_flags: np.ndarray, batch_active: np.ndarray,
+                 batch_states: np.ndarray, batch_com: np.ndarray,
+                 batch_com_velocity: np.ndarray, batch_hg: np.ndarray,
+                 batch_dhg: np.ndarray, fri_wrench: np.ndarray, force: np.ndarray,
+                 torque: np.ndarray, origin: np.ndarray, contact_total: np.ndarray,
+                 plane_point: np.ndarray, plane_normal: np.ndarray, sole_xy: np.ndarray,
+                 sole_count: np.ndarray, single_sole: np.ndarray) -> tuple[int, bool]:
+    """Row ``i`` of a measured batch: :func:`state_row`, then :func:`contacts_row`.
+
+    A contact's sole is in the polygon (``in_polygon`` (C,), written) when it is
+    ``reported`` active and a support contact, and no support contact's state is unknown
+    (``CONTACT_UNKNOWN`` in ``flags``). The row's FRI wrench is left NaN (the caller
+    computes it for a single support with known accelerations).
+
+    Returns:
+        ``(soles in the polygon, whether the contacts' summed wrench is finite)``.
+    """
+    state_row(i, stamp, flags, q, reported, states, com, hg, dhg, mass, velocity_known,
+              acceleration_known, batch_stamp, batch_q, batch_flags, batch_active,
+              batch_states, batch_com, batch_com_velocity, batch_hg, batch_dhg)
+    known = (flags & CONTACT_UNKNOWN) == 0
+    for k in range(in_polygon.size):
+        in_polygon[k] = known and reported[k] and support[k]
+    supporting = contacts_row(i, placements, wrenches, has_wrench, in_polygon, soles,
+                              sole_sizes, force, torque, origin, contact_total, plane_point,
+                              plane_normal, sole_xy, sole_count, single_sole)
+    fri_wrench[i] = _NAN
+    finite = True
+    for j in range(6):
+        finite = finite and math.isfinite(contact_total[i, j])
+    return supporting, finite
+
+
+@njit(cache=True)
 def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
                  has_wrench: np.ndarray, in_polygon: np.ndarray, soles: np.ndarray,
                  sole_sizes: np.ndarray, force: np.ndarray, torque: np.ndarray,

@@ -17,7 +17,7 @@ from . import kernels
 from .base_state import OdometryBase, StanceFootBase, fixed_frame_motion
 from .criteria import Criteria, MeasuredBatch, compute_criteria, warm_up
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
-from .filters import ContactDetector, Differentiator, MatchedLowPass
+from .filters import Differentiator, MatchedLowPass
 from .flags import (
     ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
@@ -45,7 +45,6 @@ class _Contact:
     params: ContactParams
     frame_id: int
     sole_in_frame: np.ndarray  # (2, N): sole vertices in the contact frame (z = 0)
-    detector: ContactDetector
     wrench_frames: dict[str, int] = field(default_factory=dict)
 
 
@@ -89,9 +88,7 @@ class StabilityMonitor:
             for contact, fid in zip(params.contacts, sole_frames, strict=True):
                 self.contacts.append(_Contact(
                     params=contact, frame_id=fid,
-                    sole_in_frame=contact.sole_vertices_in_frame.T.copy(),
-                    detector=ContactDetector(contact.contact_force_threshold,
-                                             params.contact_release_ratio)))
+                    sole_in_frame=contact.sole_vertices_in_frame.T.copy()))
         except ModelError as err:
             raise ConfigError(str(err)) from err
         self.contact_names = tuple(c.params.name for c in self.contacts)
@@ -100,12 +97,19 @@ class StabilityMonitor:
                                                for c in self.contacts])
         self.max_sole_vertices = sum(len(c.params.sole_vertices) for c in self.contacts
                                      if c.params.support)
-        # Scratch arrays of fill_row's kernel (kernels.contacts_row).
+        # Contact detection (kernels.contact_states): thresholds, the hysteresis' state.
         count = len(self.contacts)
+        self._thresholds = np.zeros(count)
+        self._releases = np.zeros(count)
+        self._set_thresholds(params)
+        self._contact_state = np.zeros(count, dtype=bool)
+        self._reported = np.zeros(count, dtype=bool)
+        # Scratch arrays of the row's kernels (kernels.measured_row).
         self._placements = np.zeros((2, count, 4, 4))  # wrench frame, sole frame
         self._wrench_values = np.zeros((count, 6))
         self._has_wrench = np.zeros(count, dtype=bool)
         self._wrench_frames = [0] * count  # the frame of each contact's wrench
+        self._sole_frames = [c.frame_id for c in self.contacts]
         self._wrench_state = np.zeros(count, dtype=np.int8)
         self._in_polygon = np.zeros(count, dtype=bool)
         self._normal_force = np.zeros(count)
@@ -148,9 +152,7 @@ class StabilityMonitor:
         self.params = params
         for contact, contact_params in zip(self.contacts, params.contacts, strict=True):
             contact.params = contact_params
-            contact.detector.threshold = contact_params.contact_force_threshold
-            contact.detector.release = (contact_params.contact_force_threshold
-                                        * params.contact_release_ratio)
+        self._set_thresholds(params)
         self.friction_coefficients = np.array([c.friction_coefficient
                                                for c in params.contacts])
         tau = 1.0 / (2.0 * np.pi * params.acceleration_cutoff)
@@ -160,6 +162,12 @@ class StabilityMonitor:
         self._odometry_base.timeout_ns = round(params.odometry_timeout * 1e9)
         self._gap_ns = round(params.joint_state_timeout * 1e9)
 
+    def _set_thresholds(self, params: Params) -> None:
+        """Each contact's detection thresholds: active above, released below [N]."""
+        for k, contact in enumerate(params.contacts):
+            self._thresholds[k] = contact.contact_force_threshold
+            self._releases[k] = contact.contact_force_threshold * params.contact_release_ratio
+
     # ----------------------------------------------------------------- state handling
     def reset(self) -> None:
         """Forget filter and contact history (after a jump back in time)."""
@@ -167,8 +175,7 @@ class StabilityMonitor:
         self._acceleration_filter.reset()
         self._contact_filter.reset()
         self._odometry_base.reset()
-        for contact in self.contacts:
-            contact.detector.reset()
+        self._contact_state[:] = False
         self._last_stamp = None
         self._stance_base.reset()
 
@@ -302,49 +309,75 @@ class StabilityMonitor:
             q[:7], v[:6], base_acceleration = self._odometry_base.at(
                 odometry, odometry_pose, odometry_twist, stamp)
 
-        # Contact states from the normal force along each contact frame's z axis. The
-        # relative rotation of wrench frame and contact frame does not depend on the base.
-        pin.forwardKinematics(model, data, q)  # frames: only those needed, one by one
-        self._place_contacts()
-        normal_force = kernels.normal_forces(self._placements, self._wrench_values,
-                                             self._has_wrench, self._normal_force).tolist()
-        has_wrench = self._has_wrench.tolist()
-        active: list[bool] = []
-        for contact, usable, fn in zip(self.contacts, has_wrench, normal_force, strict=True):
-            if not usable:  # missing, stale or invalid: the state is not known now
-                active.append(contact.detector.active)
-                if contact.params.support:
-                    flags |= CONTACT_UNKNOWN
-                continue
-            active.append(contact.detector.update(fn))
-
         # Accelerations: differentiate the velocities (for the free-flyer, a = d/dt of the
         # body twist). With odometry the base part comes from its own stamps; a velocity
         # not known yet is not differentiated (a zero would give an absurd acceleration).
+        # Contact states come from the normal force along each contact frame's z axis;
+        # the stance foot needs them before its base, odometry only for the row.
         a = None
         if stance_mode:
+            pin.forwardKinematics(model, data, q)
+            self._place_contacts()
+            unknown = self._detect_contacts()
+            active, normal_force = self._contact_state.tolist(), self._normal_force.tolist()
             v = self._stance_base.place(q, v, active, normal_force)
             if velocity_known:
                 acceleration = self._acceleration_filter.update(v, dt)
                 if acceleration is not None:
                     a = self._stance_base.acceleration(q, v, acceleration, active,
                                                        normal_force)
-        elif velocity_known:
-            joint_acceleration = self._acceleration_filter.update(v[6:], dt)
-            if joint_acceleration is not None and base_acceleration is not None:
-                a = np.concatenate([base_acceleration, joint_acceleration])
+            self._centroidal(q, v, a)
+            self._place_contacts(self._soles_in_polygon(self._reported, unknown))
+        else:
+            if velocity_known:
+                joint_acceleration = self._acceleration_filter.update(v[6:], dt)
+                if joint_acceleration is not None and base_acceleration is not None:
+                    a = np.concatenate([base_acceleration, joint_acceleration])
+            self._centroidal(q, v, a)  # the joint placements too: those of q
+            self._place_contacts()
+            unknown = self._detect_contacts()
         self._last_stamp = stamp
-        # A contact without a usable wrench is not reported active (its detector keeps the
-        # last state for the hysteresis once wrenches come back).
-        reported = np.logical_and(active, self._has_wrench)
-        self.fill_row(batch, stamp, q, v, a, None, reported, flags, wrench_state,
-                      stance_fixed=stance_mode, velocity_known=velocity_known,
-                      placed=not stance_mode)  # the stance foot moved the base
+        if unknown:
+            flags |= CONTACT_UNKNOWN
+        finite = self._row(batch, stamp, q, v, a, self._reported, flags, wrench_state,
+                           stance_fixed=stance_mode, velocity_known=velocity_known)
         total = batch.contact_total[batch.size - 1]
-        if np.isfinite(total).all():  # delayed like the accelerations
+        if finite:  # delayed like the accelerations
             total[:] = self._contact_filter.update(total, dt)
         else:
             self._contact_filter.reset()
+
+    def _detect_contacts(self) -> bool:
+        """Update the contact states from the wrenches placed (:meth:`_place_contacts`).
+
+        ``self._reported``: which are active now (a contact without a usable wrench is
+        not; its state is kept for the hysteresis once wrenches come back).
+
+        Returns:
+            Whether a support contact's state is unknown (no usable wrench).
+        """
+        return kernels.contact_states(self._placements, self._wrench_values, self._has_wrench,
+                                      self._thresholds, self._releases, self.support,
+                                      self._contact_state, self._normal_force, self._reported)
+
+    def _soles_in_polygon(self, active: np.ndarray | list[bool], unknown: bool) -> np.ndarray:
+        """Which soles count in the support polygon: active support contacts, when known."""
+        in_polygon = self._in_polygon
+        np.logical_and(active, self.support, out=in_polygon)
+        if unknown:
+            in_polygon[:] = False
+        return in_polygon
+
+    def _centroidal(self, q: np.ndarray, v: np.ndarray, a: np.ndarray | None) -> None:
+        """Pinocchio's centroidal momentum of ``q, v`` (and its rate with ``a``).
+
+        This also places the joints for ``q`` (``data.oMi``), as ``forwardKinematics``
+        would, for :meth:`_place_contacts`.
+        """
+        if a is None:
+            pin.computeCentroidalMomentum(self.model, self.data, q, v)
+        else:
+            pin.computeCentroidalMomentumTimeVariation(self.model, self.data, q, v, a)
 
     def _load_wrenches(self, wrenches: list[WrenchSample | None]) -> None:
         """Each contact's wrench (None: none) and its frame into the kernels' arrays.
@@ -368,74 +401,75 @@ class StabilityMonitor:
         """
         model, data = self.model, self.data
         placements = self._placements
-        for k, (contact, has_wrench) in enumerate(zip(self.contacts,
-                                                      self._has_wrench.tolist(), strict=True)):
+        wrench_frames, sole_frames = self._wrench_frames, self._sole_frames
+        for k, has_wrench in enumerate(self._has_wrench.tolist()):
             if has_wrench:
-                placements[0, k] = pin.updateFramePlacement(
-                    model, data, self._wrench_frames[k]).homogeneous
+                placements[0, k] = pin.updateFramePlacement(model, data,
+                                                            wrench_frames[k]).homogeneous
             if has_wrench or (soles is not None and soles[k]):
                 placements[1, k] = pin.updateFramePlacement(model, data,
-                                                            contact.frame_id).homogeneous
+                                                            sole_frames[k]).homogeneous
 
     def fill_row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
-                 a: np.ndarray | None, wrenches: list[WrenchSample | None] | None,
+                 a: np.ndarray | None, wrenches: list[WrenchSample | None],
                  active: np.ndarray | list[bool], flags: int,
-                 wrench_state: np.ndarray | list[int], *, stance_fixed: bool = False,
-                 velocity_known: bool = True, placed: bool = False) -> None:
+                 wrench_state: np.ndarray | list[int], *, velocity_known: bool = True) -> None:
+        """The measurement of a known state into a batch row, without the estimation.
+
+        ``q``, ``v``, ``a`` (None: unknown) as Pinocchio's; ``wrenches`` per contact (wrench
+        frames checked by :meth:`check_wrench`), ``active`` the contacts' states. What
+        :meth:`measure` does after it estimated them.
+
+        ``velocity_known`` false: ``v`` is a placeholder, so ``H_G``, the CoM velocity and
+        the capture point are undefined.
+        """
+        self._load_wrenches(wrenches)
+        self._centroidal(q, v, a)
+        reported = np.asarray(active, dtype=bool)
+        self._place_contacts(self._soles_in_polygon(reported, bool(flags & CONTACT_UNKNOWN)))
+        self._row(batch, stamp, q, v, a, reported, flags,
+                  np.asarray(wrench_state, dtype=np.int8), velocity_known=velocity_known)
+
+    def _row(self, batch: MeasuredBatch, stamp: int, q: np.ndarray, v: np.ndarray,
+             a: np.ndarray | None, reported: np.ndarray, flags: int,
+             wrench_state: np.ndarray, *, stance_fixed: bool = False,
+             velocity_known: bool = True) -> bool:
         """Pinocchio's centroidal quantities, world wrenches and soles into a batch row.
 
-        The measurement of a known state (``q``, ``v``, ``a``; wrench frames checked by
-        :meth:`check_wrench`); :meth:`measure` calls it after the estimation.
-
-        ``wrenches`` None: :meth:`_load_wrenches` ran for them already (:meth:`measure`).
-
-        ``velocity_known`` false (differentiated joint velocities, first sample): ``v`` is
-        a placeholder, so ``H_G``, the CoM velocity and the capture point are undefined.
+        From ``self.data`` after :meth:`_centroidal` and the placements of
+        :meth:`_place_contacts` (the wrench frames of the contacts with a wrench, the soles
+        of those in the polygon); ``reported``: the contacts active.
 
         ``stance_fixed``: ``v`` and ``a`` already hold the active support sole at rest
         (``base.source: stance_foot``), so in single support they are the FRI's
         reconstruction and it is not computed a second time.
 
-        ``placed``: :meth:`_place_contacts` ran for these ``q`` and wrenches already.
+        Returns:
+            Whether the contacts' summed wrench (``contact_total``) is finite.
         """
-        model, data = self.model, self.data
+        data = self.data
         i = batch.size
         if a is None:
             flags |= ACCELERATION_UNKNOWN
-            pin.computeCentroidalMomentum(model, data, q, v)
-        else:
-            pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
-        kernels.state_row(  # without accelerations, data.dhg is stale and not read
-            i, stamp, flags, q, np.asarray(active, dtype=bool),
-            np.asarray(wrench_state, dtype=np.int8), data.com[0], data.hg.vector,
-            data.dhg.vector, self.mass, velocity_known, a is not None,
-            batch.stamp_ns, batch.q, batch.flags, batch.active, batch.wrench_state,
-            batch.com, batch.com_velocity, batch.hg, batch.dhg)
-        # The frame placements into arrays; the arithmetic in the compiled kernel.
-        if wrenches is not None:
-            self._load_wrenches(wrenches)
-        in_polygon = np.logical_and(active, self.support, out=self._in_polygon)
-        if flags & CONTACT_UNKNOWN:
-            in_polygon[:] = False
-        if not placed:
-            self._place_contacts(in_polygon)
-        supporting = kernels.contacts_row(
-            i, self._placements, self._wrench_values, self._has_wrench, in_polygon,
-            self._soles,
-            self._sole_sizes, batch.force, batch.torque, batch.origin, batch.contact_total,
-            batch.plane_point, batch.plane_normal, batch.sole_xy, batch.sole_count,
-            batch.single_sole)
+        supporting, finite = kernels.measured_row(  # without accelerations data.dhg is stale
+            i, stamp, flags, q, reported, wrench_state, data.com[0], data.hg.vector,
+            data.dhg.vector, self.mass, velocity_known, a is not None, self._placements,
+            self._wrench_values, self._has_wrench, self.support, self._soles,
+            self._sole_sizes, self._in_polygon, batch.stamp_ns, batch.q, batch.flags,
+            batch.active, batch.wrench_state, batch.com, batch.com_velocity, batch.hg,
+            batch.dhg, batch.fri_wrench, batch.force, batch.torque, batch.origin,
+            batch.contact_total, batch.plane_point, batch.plane_normal, batch.sole_xy,
+            batch.sole_count, batch.single_sole)
         if supporting == 1 and a is not None:
-            stance = int(in_polygon.argmax())  # the one sole in the polygon
+            stance = int(self._in_polygon.argmax())  # the one sole in the polygon
             anchor = self._stance_base.anchor
             if stance_fixed and anchor is not None and anchor[0] == stance:
                 self._fri_row(data, batch.fri_wrench[i])
             else:
                 batch.fri_wrench[i] = self._fri_wrench(q, v[6:], a[6:],
                                                        self.contacts[stance].frame_id)
-        else:
-            batch.fri_wrench[i] = np.nan
         batch.size = i + 1
+        return bool(finite)
 
     def _fri_wrench(self, q: np.ndarray, joint_velocity: np.ndarray,
                     joint_acceleration: np.ndarray, stance_frame_id: int) -> np.ndarray:
