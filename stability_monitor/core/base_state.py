@@ -37,7 +37,8 @@ _LOCAL = pin.ReferenceFrame.LOCAL
 
 
 def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
-                     twist_in_world: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                     twist_in_world: bool = False, of_root: bool | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Free-flyer ``q[0:7]`` and ``v[0:6]`` of the root from odometry of a rigid base frame.
 
     The odometry gives the pose of frame ``B`` (rigid on the root ``r``) in the world and
@@ -45,7 +46,8 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     with ``twist_in_world`` (then ``v_B = R^T v_w``, ``omega_B = R^T omega_w``, ``R`` the
     orientation of ``B``). Pinocchio's free-flyer stores ``oMr`` and the root twist in root
     axes, so ``oMr = oMB · (rMB)^-1`` and ``v_r = rMB · v_B`` (adjoint action of the
-    constant placement ``rMB``).
+    constant placement ``rMB``). ``of_root``: whether ``frame_in_root`` is the identity,
+    when the caller knows it (None: asked here).
 
     Raises:
         InputError: NaN, implausible values, or a quaternion far from unit norm.
@@ -62,7 +64,8 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     if status == 3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
     pose, twist = values[:7], values[7:]
-    of_root = frame_in_root.isIdentity()  # the odometry is of the root itself (usual)
+    if of_root is None:  # the odometry is of the root itself (usual)
+        of_root = frame_in_root.isIdentity()
     if twist_in_world or not of_root:
         x, y, z, w = pose[3:].tolist()
         rotation = pin.Quaternion(w, x, y, z).matrix()
@@ -89,6 +92,7 @@ class OdometryBase:
     def __init__(self, frame_in_root: pin.SE3, cutoff: float, timeout_ns: int, *,
                  twist_in_world: bool = False) -> None:
         self.frame_in_root = frame_in_root
+        self._of_root = bool(frame_in_root.isIdentity())
         self.timeout_ns = timeout_ns
         self.twist_in_world = twist_in_world
         self.filter = Differentiator(cutoff)
@@ -118,7 +122,8 @@ class OdometryBase:
         if last is not None and last[0] is odometry:
             return last[1], last[2]
         pose, twist = odometry_to_base(odometry, self.frame_in_root,
-                                       twist_in_world=self.twist_in_world)
+                                       twist_in_world=self.twist_in_world,
+                                       of_root=self._of_root)
         self._converted = (odometry, pose, twist)
         return pose, twist
 

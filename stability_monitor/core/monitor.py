@@ -389,9 +389,11 @@ class StabilityMonitor:
         for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
             has_wrench[k] = wrench is not None
             if wrench is not None:
-                frames[k] = self._wrench_frame_id(contact, wrench.frame)
-                values[k, :3] = wrench.force_in_frame
-                values[k, 3:] = wrench.torque_in_frame
+                fid = contact.wrench_frames.get(wrench.frame)  # a frame seen before
+                frames[k] = self._wrench_frame_id(contact, wrench.frame) if fid is None else fid
+                row = values[k]
+                row[:3] = wrench.force_in_frame
+                row[3:] = wrench.torque_in_frame
 
     def _place_contacts(self, soles: np.ndarray | None = None) -> None:
         """The placements in the world of each contact's frames, from ``self.data``.
