@@ -7,6 +7,7 @@ import csv
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import yaml
 
@@ -15,8 +16,8 @@ pytest.importorskip('mujoco')
 from helpers import PARAMS
 from sim_runs import Run, simulate
 from stability_monitor.analyze import analyze
-from stability_monitor.core import load_params
-from stability_monitor.core.params import params_from_flat, ros_parameters
+from stability_monitor.core import RobotModel, load_params
+from stability_monitor.core.params import Params, params_from_flat, ros_parameters
 
 pytestmark = pytest.mark.sim
 
@@ -103,24 +104,73 @@ def test_push_shows_as_model_minus_measured_moment(push: Run) -> None:
     assert during > 5.0  # 180 N at ~0.3 m from the CoM
 
 
+def _anchored_sole(stance: Run, params: Params) -> tuple[str, np.ndarray, np.ndarray]:
+    """The sole the stance-foot base anchored, and its true placement in MuJoCo's world.
+
+    That base puts the first stance sole (the active support contact with the largest
+    normal force) at the world origin, yaw zero, so its world is MuJoCo's up to that sole's
+    placement. The simulator's stance is symmetric: at the first sample both feet carry the
+    same load but for round-off (about 1e-10 N of 245 N), so which sole is anchored
+    depends on the build (MuJoCo 3.7: the left one; 3.17 and 4.1: the right one). Each
+    support sole's true placement at the first sample (x, y and yaw; the monitor holds it
+    on the ground) predicts the first row's per-contact CoPs; exactly one must match.
+
+    Returns:
+        The contact's name, and the rotation (2, 2) and translation (2,) that take the
+        monitor's horizontal coordinates to MuJoCo's.
+    """
+    robot = RobotModel(params.robot_description_file)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, stance.recording.truth['q'][0])
+    supports = [c for c in params.contacts if c.support]
+    matches = []
+    for contact in supports:
+        sole = data.oMf[robot.sole_frame(contact.frame, contact.sole_offset,
+                                         name=f'{contact.name}_sole')]
+        yaw = float(np.arctan2(sole.rotation[1, 0], sole.rotation[0, 0]))
+        rotation = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        translation = sole.translation[:2].copy()
+        error = max(float(np.linalg.norm(
+            stance.xy(f'cop_{other.name}')[0]
+            - rotation.T @ (stance.recording.truth[f'cop_{other.name}'][0] - translation)))
+            for other in supports)
+        print(f'{contact.name} sole at ({translation[0] * 1e3:.3f}, '
+              f'{translation[1] * 1e3:.3f}) mm, yaw {yaw:.1e} rad: first-row CoPs '
+              f'{error * 1e3:.3f} mm from its prediction')
+        if error < 1e-3:
+            matches.append((contact.name, rotation, translation))
+    assert len(matches) == 1, [name for name, _, _ in matches]
+    return matches[0]
+
+
 def test_stance_foot_base_without_odometry(tip: Run, tmp_path: Path) -> None:
     """base.source: stance_foot ignores the odometry: the stance sole is assumed flat and
-    fixed (the simulator starts with the left sole at the world origin, yaw zero)."""
+    fixed; the first stance sole is at the world origin, yaw zero. The outputs are
+    compared with MuJoCo's truth once taken to MuJoCo's world by that sole's true
+    placement (:func:`_anchored_sole`)."""
     flat = ros_parameters(yaml.safe_load(PARAMS.read_text()))
     flat['base.source'] = 'stance_foot'
     flat['robot_description_file'] = str(load_params(PARAMS).robot_description_file)
-    summary = analyze(tip.bag, params_from_flat(flat), out_dir=tmp_path, write_bag=False,
-                      write_plot=False)
+    params = params_from_flat(flat)
+    summary = analyze(tip.bag, params, out_dir=tmp_path, write_bag=False, write_plot=False)
     with summary.csv.open() as stream:
         stance = Run(tip.recording, list(csv.DictReader(stream)), tip.bag, summary)
+    name, rotation, translation = _anchored_sole(stance, params)
+
+    def in_mujoco(points: np.ndarray) -> np.ndarray:
+        out = points.copy()
+        out[:, :2] = points[:, :2] @ rotation.T + translation
+        return out
+
     phases = np.array(tip.recording.phases)
     before_tip = np.isin(phases, ['standing', 'swaying', 'shifting weight', 'single support'])
-    com = _errors(stance.vec('com'), tip.recording.truth['com'], before_tip)
-    cop = _errors(stance.xy('cop'), tip.recording.truth['cop'], before_tip)
-    zmp = _errors(stance.xy('zmp'), tip.recording.truth['cop'],
+    com = _errors(in_mujoco(stance.vec('com')), tip.recording.truth['com'], before_tip)
+    cop = _errors(in_mujoco(stance.xy('cop')), tip.recording.truth['cop'], before_tip)
+    zmp = _errors(in_mujoco(stance.xy('zmp')), tip.recording.truth['cop'],
                   np.isin(phases, ['standing', 'swaying']))
-    print(f'stance_foot base: CoM max {com.max() * 1e3:.2f} mm, CoP max {cop.max() * 1e3:.2f} '
-          f'mm, ZMP RMS (double support) {np.sqrt(np.mean(zmp**2)) * 1e3:.2f} mm')
+    print(f'stance_foot base (anchored: {name}): CoM max {com.max() * 1e3:.2f} mm, CoP max '
+          f'{cop.max() * 1e3:.2f} mm, ZMP RMS (double support) '
+          f'{np.sqrt(np.mean(zmp**2)) * 1e3:.2f} mm')
     assert com.max() < 5e-3
     assert cop.max() < 1e-3
     assert np.sqrt(np.mean(zmp**2)) < 0.01
@@ -134,7 +184,8 @@ def test_stance_foot_base_without_odometry(tip: Run, tmp_path: Path) -> None:
     fri, model_zmp = stance.xy('fri'), stance.xy('zmp')
     assert np.isfinite(fri[flat_single]).all()
     assert np.abs(fri[flat_single] - model_zmp[flat_single]).max() < 1e-9
-    fri_error = np.linalg.norm(fri[flat_single] - tip.xy('fri')[flat_single], axis=1)
+    fri_error = np.linalg.norm(in_mujoco(fri)[flat_single] - tip.xy('fri')[flat_single],
+                               axis=1)
     print(f'stance_foot FRI vs odometry FRI, flat single support: RMS '
           f'{np.sqrt(np.mean(fri_error**2)) * 1e3:.2f} mm, max {fri_error.max() * 1e3:.2f} mm')
     assert np.sqrt(np.mean(fri_error**2)) < 0.01
