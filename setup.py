@@ -46,7 +46,7 @@ setup(
     ],
     extras_require={
         'ros': ROS,
-        'sim': ['mujoco>=3.2'],
+        'sim': ['mujoco>=3.7'],  # HumanoidSim sets joint damping as a 3-vector (3.7 on)
         'test': ['pytest>=7.0', 'hypothesis>=6.80', 'ruff>=0.5', 'mypy>=1.8',
                  'colcon-common-extensions>=0.3', 'example-robot-data>=4.0', 'duckdb>=1.0'],
         'talos': ['example-robot-data>=4.0'],
