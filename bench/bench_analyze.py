@@ -40,6 +40,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from stability_monitor.analyze import analyze
 from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
+from stability_monitor.core.base_state import fixed_frame_motion
 from stability_monitor.core.params import Params
 from stability_monitor.io import messages
 from stability_monitor.io.bag import (
@@ -165,6 +166,52 @@ def read_and_measure(path: Path, params_file: Path, urdf: Path | None) -> Measur
     return Measured(read_s, time.perf_counter() - start, n, robot, params, session, kept)
 
 
+def pinocchio_alone(path: Path, params_file: Path, urdf: Path | None) -> float:
+    """Seconds the Pinocchio calls of ``measure`` take alone, in a plain loop.
+
+    The states each row was measured with (recorded in a pass of their own): per row the
+    centroidal call and each contact's two frame placements, and for a row whose FRI was
+    reconstructed, that reconstruction's calls. The floor of a per-sample ``measure``.
+    """
+    params = load_params(params_file)
+    with InputBag(path, params) as bag:
+        events = list(bag.events())
+    robot = RobotModel(urdf or Path(params.robot_description_file))
+    monitor = StabilityMonitor(robot, params)
+    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
+    fri: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
+    centroidal, fri_wrench = monitor._centroidal, monitor._fri_wrench
+
+    def record_row(q: np.ndarray, v: np.ndarray, a: np.ndarray | None) -> None:
+        rows.append((q.copy(), v.copy(), None if a is None else a.copy()))
+        centroidal(q, v, a)
+
+    def record_fri(q: np.ndarray, v: np.ndarray, a: np.ndarray, frame: int) -> np.ndarray:
+        fri.append((q.copy(), v.copy(), a.copy(), frame))
+        return fri_wrench(q, v, a, frame)
+
+    monitor._centroidal = record_row  # type: ignore[method-assign]
+    monitor._fri_wrench = record_fri  # type: ignore[method-assign,assignment]
+    session = InputSession(monitor, lambda c, a: None, capacity=4096)
+    for event in events:
+        event.feed(session)
+    session.finish()
+    model, data, fixed = monitor.model, monitor.data, monitor.fixed_data
+    frames = [f for c in monitor.contacts for f in (c.frame_id, *c.wrench_frames.values())]
+    start = time.perf_counter()
+    for q, v, a in rows:
+        if a is None:
+            pin.computeCentroidalMomentum(model, data, q, v)
+        else:
+            pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+        for frame in frames:
+            pin.updateFramePlacement(model, data, frame)
+    for q, v, a, frame in fri:
+        v_fixed, a_fixed = fixed_frame_motion(model, fixed, q, v, a, frame)
+        pin.computeCentroidalMomentumTimeVariation(model, fixed, q, v_fixed, a_fixed)
+    return time.perf_counter() - start
+
+
 def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, float]:
     """Seconds spent in each stage of analyze, measured stage by stage."""
     measured = read_and_measure(path, params_file, urdf)
@@ -173,7 +220,9 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     monitor, n = session.monitor, measured.samples
     out = {'read + fast decode': measured.read_s,
            'pairing + measure (per sample: mapping, base, filters, Pinocchio, FRI)':
-           measured.measure_s}
+           measured.measure_s,
+           '  of which the Pinocchio calls alone (in a plain loop)':
+           pinocchio_alone(path, params_file, urdf)}
     start = time.perf_counter()
     session.flush()
     criteria, log_times = kept[0]
