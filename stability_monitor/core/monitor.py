@@ -316,6 +316,8 @@ class StabilityMonitor:
         # the stance foot needs them before its base, odometry only for the row.
         a = None
         if stance_mode:
+            # The base is not placed yet; the relative rotation of each wrench frame and
+            # contact frame, all detection needs, does not depend on it.
             pin.forwardKinematics(model, data, q)
             self._place_contacts()
             unknown = self._detect_contacts()
