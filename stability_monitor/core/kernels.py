@@ -528,33 +528,6 @@ def wrench_states(wrenches: np.ndarray, has_wrench: np.ndarray, max_force: float
 
 
 @njit(cache=True)
-def state_row(i: int, stamp: int, flags: int, q: np.ndarray, active: np.ndarray,
-              states: np.ndarray, com: np.ndarray, hg: np.ndarray, dhg: np.ndarray,
-              mass: float, velocity_known: bool, acceleration_known: bool,
-              batch_stamp: np.ndarray, batch_q: np.ndarray, batch_flags: np.ndarray,
-              batch_active: np.ndarray, batch_states: np.ndarray, batch_com: np.ndarray,
-              batch_com_velocity: np.ndarray, batch_hg: np.ndarray,
-              batch_dhg: np.ndarray) -> None:
-    """Row ``i`` of a measured batch: the sample's state and Pinocchio's centroidal values.
-
-    ``hg`` (6,) is the centroidal momentum ``(m v_G, H_G)`` (Pinocchio's ``data.hg``),
-    ``dhg`` (6,) its rate ``(m a_G, Hdot_G)``; the CoM velocity is ``m v_G / m``. Without
-    known velocities ``H_G`` and ``v_G`` are NaN, without known accelerations the rate.
-    """
-    batch_stamp[i] = stamp
-    batch_q[i] = q
-    batch_flags[i] = flags
-    batch_active[i] = active
-    batch_states[i] = states
-    batch_com[i] = com
-    for j in range(3):
-        batch_hg[i, j] = hg[3 + j] if velocity_known else _NAN
-        batch_com_velocity[i, j] = hg[j] / mass if velocity_known else _NAN
-    for j in range(6):
-        batch_dhg[i, j] = dhg[j] if acceleration_known else _NAN
-
-
-@njit(cache=True)
 def joint_vectors(position: np.ndarray, velocity: np.ndarray, message_index: np.ndarray,
                   idx_q: np.ndarray, idx_v: np.ndarray, unbounded: np.ndarray,
                   q: np.ndarray, v: np.ndarray) -> tuple[float, float]:
@@ -708,7 +681,13 @@ def measured_row(i: int, stamp: int, flags: int, q: np.ndarray, reported: np.nda
                  torque: np.ndarray, origin: np.ndarray, contact_total: np.ndarray,
                  plane_point: np.ndarray, plane_normal: np.ndarray, sole_xy: np.ndarray,
                  sole_count: np.ndarray, single_sole: np.ndarray) -> tuple[int, bool]:
-    """Row ``i`` of a measured batch: :func:`state_row`, then :func:`contacts_row`.
+    """Row ``i`` of a measured batch: state, centroidal values, then the contacts.
+
+    The contacts' part is :func:`contacts_row`.
+    ``hg`` (6,) is the centroidal momentum ``(m v_G, H_G)`` (Pinocchio's ``data.hg``),
+    ``dhg`` (6,) its rate ``(m a_G, Hdot_G)``; the CoM velocity is ``m v_G / m``. Without
+    known velocities ``H_G`` and ``v_G`` are NaN, without known accelerations the rate.
+    ``reported``: the contacts active; ``states``: their wrench states.
 
     A contact's sole is in the polygon (``in_polygon`` (C,), written) when it is
     ``reported`` active and a support contact, and no support contact's state is unknown
@@ -718,9 +697,17 @@ def measured_row(i: int, stamp: int, flags: int, q: np.ndarray, reported: np.nda
     Returns:
         ``(soles in the polygon, whether the contacts' summed wrench is finite)``.
     """
-    state_row(i, stamp, flags, q, reported, states, com, hg, dhg, mass, velocity_known,
-              acceleration_known, batch_stamp, batch_q, batch_flags, batch_active,
-              batch_states, batch_com, batch_com_velocity, batch_hg, batch_dhg)
+    batch_stamp[i] = stamp
+    batch_q[i] = q
+    batch_flags[i] = flags
+    batch_active[i] = reported
+    batch_states[i] = states
+    batch_com[i] = com
+    for j in range(3):
+        batch_hg[i, j] = hg[3 + j] if velocity_known else _NAN
+        batch_com_velocity[i, j] = hg[j] / mass if velocity_known else _NAN
+    for j in range(6):
+        batch_dhg[i, j] = dhg[j] if acceleration_known else _NAN
     known = (flags & CONTACT_UNKNOWN) == 0
     for k in range(in_polygon.size):
         in_polygon[k] = known and reported[k] and support[k]
