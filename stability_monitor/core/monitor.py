@@ -92,6 +92,7 @@ class StabilityMonitor:
         except ModelError as err:
             raise ConfigError(str(err)) from err
         self.contact_names = tuple(c.params.name for c in self.contacts)
+        self._contact_of = {c.params.name: c for c in self.contacts}
         self.support = np.array([c.params.support for c in self.contacts])
         self.friction_coefficients = np.array([c.params.friction_coefficient
                                                for c in self.contacts])
@@ -198,7 +199,7 @@ class StabilityMonitor:
         Raises:
             InputMismatchError: empty or unknown ``frame_id``.
         """
-        self._wrench_frame_id(self.contacts[self.contact_names.index(contact)], wrench.frame)
+        self._wrench_frame_id(self._contact_of[contact], wrench.frame)
 
     def _wrench_frame_id(self, contact: _Contact, frame: str) -> int:
         fid = contact.wrench_frames.get(frame)

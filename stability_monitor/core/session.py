@@ -54,6 +54,9 @@ MAX_WAITING = 256
 #: Other joint_states publishers (distinct joint sets) kept at most.
 MAX_GROUPS = 16
 
+#: Distinct joint name lists whose missing model joints are remembered.
+MAX_NAME_LISTS = 64
+
 #: Called as ``report(category, detail, level)`` for a dropped message or skipped sample.
 Reporter = Callable[[str, str, int], None]
 
@@ -112,6 +115,7 @@ class InputSession:
         self._joints = Stream(self._joint_timeout_ns)  # the samples' own stamps
         self._groups: dict[frozenset[str], Stream] = {}  # other joint_states publishers
         self._model_joints = frozenset(monitor.robot.joint_names)
+        self._missing: dict[tuple[str, ...], frozenset[str]] = {}  # per distinct name list
         self._key_joints = monitor.key_joints
         self._pending: deque[_Pending] = deque()
         self.measured = 0  # samples measured into rows
@@ -150,8 +154,13 @@ class InputSession:
         """A joint-state message: a sample, or joints of another publisher."""
         self.poll(now_ns - self._grace_ns)
         names = joints.names
-        missing = _NONE if self._model_joints.issubset(names) else \
-            self._model_joints.difference(names)
+        missing = self._missing.get(names)
+        if missing is None:
+            missing = _NONE if self._model_joints.issubset(names) else \
+                self._model_joints.difference(names)
+            if len(self._missing) >= MAX_NAME_LISTS:
+                self._missing.clear()
+            self._missing[names] = missing
         if (missing and names and len(joints.position) == len(names)
                 and self._key_joints.isdisjoint(names)):
             # Another publisher's joints (a hand driver): kept for the samples.
@@ -227,7 +236,8 @@ class InputSession:
             if head.joints is not None:
                 self.timed_out += 1
             self._measure(head)
-        self._release(now_ns)
+        if pending:
+            self._release(now_ns)
 
     def finish(self) -> None:
         """Release every waiting joint state and hand all rows to the sink (end of input)."""
@@ -270,7 +280,8 @@ class InputSession:
         for stream in self._wrenches.values():
             if not stream.complete(t, tol):
                 return False
-        return all(group.complete(t, tol) for group in self._groups.values())
+        return not self._groups or all(group.complete(t, tol)
+                                       for group in self._groups.values())
 
     def _assemble(self, joints: JointStateSample, tol: int) -> JointStateSample:
         """``joints`` with the other publishers' joints of its instant added."""
