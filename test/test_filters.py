@@ -70,8 +70,10 @@ def test_contact_hysteresis() -> None:
     state = np.zeros(2, dtype=bool)
     normal, reported = np.zeros(2), np.zeros(2, dtype=bool)
     wrenches = np.zeros((2, 6))
-    forces = [0, 20, 31, 25, 16, 14, 29, 31, None, 14, 31]
-    expected_state = [False, False, True, True, True, False, False, True, True, False, True]
+    # At the threshold (30) not yet active, at the release force (15) still active.
+    forces = [0, 20, 30, 31, 25, 15, 14.9, 29, 31, None, 14, 31]
+    expected_state = [False, False, False, True, True, True, False, False, True, True, False,
+                      True]
     for force, want in zip(forces, expected_state, strict=True):
         has = np.array([force is not None, True])
         wrenches[0, 2] = 0.0 if force is None else force
