@@ -330,7 +330,7 @@ class StabilityMonitor:
                     a = self._stance_base.acceleration(q, v, acceleration, active,
                                                        normal_force)
             self._centroidal(q, v, a)
-            self._place_contacts(self._soles_in_polygon(self._reported, unknown))
+            self._place_contacts()  # the base moved; the soles in the polygon have wrenches
         else:
             if velocity_known:
                 joint_acceleration = self._acceleration_filter.update(v[6:], dt)
@@ -362,14 +362,6 @@ class StabilityMonitor:
         return kernels.contact_states(self._placements, self._wrench_values, self._has_wrench,
                                       self._thresholds, self._releases, self.support,
                                       self._contact_state, self._normal_force, self._reported)
-
-    def _soles_in_polygon(self, active: np.ndarray | list[bool], unknown: bool) -> np.ndarray:
-        """Which soles count in the support polygon: active support contacts, when known."""
-        in_polygon = self._in_polygon
-        np.logical_and(active, self.support, out=in_polygon)
-        if unknown:
-            in_polygon[:] = False
-        return in_polygon
 
     def _centroidal(self, q: np.ndarray, v: np.ndarray, a: np.ndarray | None) -> None:
         """Pinocchio's centroidal momentum of ``q, v`` (and its rate with ``a``).
@@ -430,7 +422,7 @@ class StabilityMonitor:
         self._load_wrenches(wrenches)
         self._centroidal(q, v, a)
         reported = np.asarray(active, dtype=bool)
-        self._place_contacts(self._soles_in_polygon(reported, bool(flags & CONTACT_UNKNOWN)))
+        self._place_contacts(reported)  # every active sole: those in the polygon among them
         self._row(batch, stamp, q, v, a, reported, flags,
                   np.asarray(wrench_state, dtype=np.int8), velocity_known=velocity_known)
 
