@@ -37,7 +37,7 @@ _LOCAL = pin.ReferenceFrame.LOCAL
 
 
 def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
-                     twist_in_world: bool = False, of_root: bool | None = None
+                     of_root: bool, twist_in_world: bool = False
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Free-flyer ``q[0:7]`` and ``v[0:6]`` of the root from odometry of a rigid base frame.
 
@@ -46,8 +46,8 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     with ``twist_in_world`` (then ``v_B = R^T v_w``, ``omega_B = R^T omega_w``, ``R`` the
     orientation of ``B``). Pinocchio's free-flyer stores ``oMr`` and the root twist in root
     axes, so ``oMr = oMB · (rMB)^-1`` and ``v_r = rMB · v_B`` (adjoint action of the
-    constant placement ``rMB``). ``of_root``: whether ``frame_in_root`` is the identity,
-    when the caller knows it (None: asked here).
+    constant placement ``rMB``). ``of_root``: whether ``frame_in_root`` is the identity
+    (the odometry is of the root itself, as usual).
 
     Raises:
         InputError: NaN, implausible values, or a quaternion far from unit norm.
@@ -64,8 +64,6 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     if status == 3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
     pose, twist = values[:7], values[7:]
-    if of_root is None:  # the odometry is of the root itself (usual)
-        of_root = frame_in_root.isIdentity()
     if twist_in_world or not of_root:
         x, y, z, w = pose[3:].tolist()
         rotation = pin.Quaternion(w, x, y, z).matrix()
