@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -145,8 +146,12 @@ class Measured:
     kept: list[tuple[Any, list[int]]]
 
 
-def read_and_measure(path: Path, params_file: Path, urdf: Path | None) -> Measured:
-    """Read + decode every input, then pair and measure them, without the criteria."""
+def read_and_measure(path: Path, params_file: Path, urdf: Path | None,
+                     prepare: Callable[[StabilityMonitor], None] | None = None) -> Measured:
+    """Read + decode every input, then pair and measure them, without the criteria.
+
+    ``prepare`` is given the monitor before the first sample (to record what it does).
+    """
     params = load_params(params_file)
     start = time.perf_counter()
     with InputBag(path, params) as bag:
@@ -156,8 +161,10 @@ def read_and_measure(path: Path, params_file: Path, urdf: Path | None) -> Measur
     n = sum(e.kind == 'joints' for e in events)
     kept: list[tuple[Any, list[int]]] = []
     # capacity n + 1: the kernel runs once, at the caller's flush, not inside the loop
-    session = InputSession(StabilityMonitor(robot, params),
-                           lambda c, a: kept.append((c, a)), capacity=n + 1)
+    monitor = StabilityMonitor(robot, params)
+    if prepare is not None:
+        prepare(monitor)
+    session = InputSession(monitor, lambda c, a: kept.append((c, a)), capacity=n + 1)
     start = time.perf_counter()
     for event in events:
         event.feed(session)
@@ -173,29 +180,25 @@ def pinocchio_alone(path: Path, params_file: Path, urdf: Path | None) -> float:
     centroidal call and each contact's two frame placements, and for a row whose FRI was
     reconstructed, that reconstruction's calls. The floor of a per-sample ``measure``.
     """
-    params = load_params(params_file)
-    with InputBag(path, params) as bag:
-        events = list(bag.events())
-    robot = RobotModel(urdf or Path(params.robot_description_file))
-    monitor = StabilityMonitor(robot, params)
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
     fri: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
-    centroidal, fri_wrench = monitor._centroidal, monitor._fri_wrench
 
-    def record_row(q: np.ndarray, v: np.ndarray, a: np.ndarray | None) -> None:
-        rows.append((q.copy(), v.copy(), None if a is None else a.copy()))
-        centroidal(q, v, a)
+    def record(monitor: StabilityMonitor) -> None:
+        centroidal, fri_wrench = monitor._centroidal, monitor._fri_wrench
 
-    def record_fri(q: np.ndarray, v: np.ndarray, a: np.ndarray, frame: int) -> np.ndarray:
-        fri.append((q.copy(), v.copy(), a.copy(), frame))
-        return fri_wrench(q, v, a, frame)
+        def record_row(q: np.ndarray, v: np.ndarray, a: np.ndarray | None) -> None:
+            rows.append((q.copy(), v.copy(), None if a is None else a.copy()))
+            centroidal(q, v, a)
 
-    monitor._centroidal = record_row  # type: ignore[method-assign]
-    monitor._fri_wrench = record_fri  # type: ignore[method-assign,assignment]
-    session = InputSession(monitor, lambda c, a: None, capacity=4096)
-    for event in events:
-        event.feed(session)
-    session.finish()
+        def record_fri(q: np.ndarray, v: np.ndarray, a: np.ndarray, frame: int
+                       ) -> np.ndarray:
+            fri.append((q.copy(), v.copy(), a.copy(), frame))
+            return fri_wrench(q, v, a, frame)
+
+        monitor._centroidal = record_row  # type: ignore[method-assign]
+        monitor._fri_wrench = record_fri  # type: ignore[method-assign,assignment]
+
+    monitor = read_and_measure(path, params_file, urdf, record).session.monitor
     model, data, fixed = monitor.model, monitor.data, monitor.fixed_data
     frames = [f for c in monitor.contacts for f in (c.frame_id, *c.wrench_frames.values())]
     start = time.perf_counter()
