@@ -233,3 +233,22 @@ def test_first_order_step_is_the_numpy_expression_bit_for_bit(differentiate: boo
         kernels.first_order_step(x, dt, tau, last, estimate, differentiate)
         assert estimate.tobytes() == expected.tobytes()
         assert last.tobytes() == x.tobytes()
+
+
+def test_advance_pose_is_pinocchios_exp6() -> None:
+    """``oMr · exp6(twist dt)`` as Pinocchio computes it, quaternion sign included, for
+    rotations from 1e-6 rad (the Taylor series) to beyond 120 degrees (Eigen's branch
+    with a negative trace)."""
+    rng = np.random.default_rng(11)
+    out = np.empty(7)
+    worst = 0.0
+    for k in range(2000):
+        quaternion = rng.normal(size=4)
+        quaternion /= np.linalg.norm(quaternion)
+        pose = np.concatenate([rng.normal(size=3), quaternion])
+        twist = rng.normal(size=6) * [1e-6, 1e-3, 0.1, 1.0, 10.0][k % 5]
+        dt = [1e-3, 4e-3, -3e-3, 0.3][k % 4]
+        kernels.advance_pose(pose, twist, dt, out)
+        expected = pin.SE3ToXYZQUAT(pin.XYZQUATToSE3(pose) * pin.exp6(pin.Motion(twist * dt)))
+        worst = max(worst, float(np.abs(out - expected).max()))
+    assert worst < 1e-13

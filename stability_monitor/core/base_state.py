@@ -93,18 +93,16 @@ class OdometryBase:
         self._of_root = bool(frame_in_root.isIdentity())
         self.timeout_ns = timeout_ns
         self.twist_in_world = twist_in_world
-        self.filter = Differentiator(cutoff)
-        self._stamp: int | None = None
-        self._acceleration: np.ndarray | None = None
-        self._jerk: np.ndarray | None = None
+        self.filter = Differentiator(cutoff, 6)
+        #: The last message used: its stamp, whether there is one, whether the jerk is known.
+        self.status = np.zeros(3, dtype=np.int64)
+        self.jerk = np.zeros(6)
         self._converted: tuple[OdometrySample, np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forget the differentiation history (time jump)."""
         self.filter.reset()
-        self._stamp = None
-        self._acceleration = None
-        self._jerk = None
+        self.status[:] = 0
 
     def convert(self, odometry: OdometrySample) -> tuple[np.ndarray, np.ndarray]:
         """``(q[0:7], v[0:6])`` of the root at the odometry's stamp (no state change).
@@ -130,38 +128,17 @@ class OdometryBase:
         """The root at ``stamp_ns`` from ``odometry`` (converted by :meth:`convert`).
 
         A message newer than the last one used updates the twist derivative, on the two
-        messages' stamps.
+        messages' stamps (:func:`.kernels.odometry_at`).
 
         Returns:
             ``(q[0:7], v[0:6], a[0:6] or None)``.
         """
-        stamp = odometry.stamp_ns
-        if stamp != self._stamp:
-            last = self._stamp
-            if last is not None and not 0 < stamp - last <= self.timeout_ns:
-                self.filter.reset()  # a gap, or back in time: start again
-                last = None
-            dt = 0.0 if last is None else (stamp - last) * 1e-9
-            previous = self._acceleration
-            self._acceleration = self.filter.update(twist, dt)
-            self._jerk = (None if previous is None or self._acceleration is None or dt <= 0
-                          else (self._acceleration - previous) / dt)
-            self._stamp = stamp
-        acceleration = self._acceleration
-        if stamp_ns == stamp:
-            return pose, twist, acceleration
-        dt = (stamp_ns - stamp) * 1e-9
-        jerk = self._jerk
-        if acceleration is None:
-            mean, now = twist, twist
-        elif jerk is None:
-            mean, now = twist + (0.5 * dt) * acceleration, twist + dt * acceleration
-        else:
-            mean = twist + (0.5 * dt) * acceleration + (dt * dt / 6.0) * jerk
-            now = twist + dt * acceleration + (0.5 * dt * dt) * jerk
-            acceleration = acceleration + dt * jerk
-        moved = pin.XYZQUATToSE3(pose) * pin.exp6(pin.Motion(mean * dt))
-        return pin.SE3ToXYZQUAT(moved), now, acceleration
+        q, v, a = np.empty(7), np.empty(6), np.empty(6)
+        filt = self.filter
+        filt.stage, known = kernels.odometry_at(
+            odometry.stamp_ns, pose, twist, stamp_ns, self.timeout_ns, filt.tau, filt.last,
+            filt.estimate, filt.stage, self.status, self.jerk, q, v, a)
+        return q, v, (a if known else None)
 
 
 def fixed_frame_motion(model: pin.Model, data: pin.Data, q: np.ndarray,

@@ -619,6 +619,221 @@ def first_order_step(x: np.ndarray, dt: float, tau: float, last: np.ndarray,
 
 
 @njit(cache=True)
+def differentiate_step(x: np.ndarray, dt: float, tau: float, last: np.ndarray,
+                       estimate: np.ndarray, stage: int) -> int:
+    """One sample ``x``, ``dt`` [s] after the previous, into :class:`.filters.Differentiator`.
+
+    ``stage``: 0 nothing seen, 1 one sample seen (in ``last``), 2 the estimate is known
+    (in ``estimate``). The first difference is the plain backward difference, later ones
+    go through :func:`first_order_step`; ``dt <= 0`` (a duplicate stamp) changes nothing.
+
+    Returns:
+        The new stage.
+    """
+    if stage == 0:
+        for j in range(x.size):
+            last[j] = x[j]
+        return 1
+    if dt <= 0.0:
+        return stage
+    if stage == 1:
+        for j in range(x.size):
+            estimate[j] = (x[j] - last[j]) / dt
+            last[j] = x[j]
+        return 2
+    first_order_step(x, dt, tau, last, estimate, True)
+    return 2
+
+
+@njit(cache=True)
+def low_pass_step(x: np.ndarray, dt: float, tau: float, last: np.ndarray,
+                  estimate: np.ndarray, stage: int) -> int:
+    """One sample into :class:`.filters.MatchedLowPass` (``stage`` 0: none seen yet, 1).
+
+    The first sample is the estimate; later ones with ``dt > 0`` go through
+    :func:`first_order_step`. Returns the new stage.
+    """
+    if stage == 0:
+        for j in range(x.size):
+            last[j] = x[j]
+            estimate[j] = x[j]
+        return 1
+    if dt > 0.0:
+        first_order_step(x, dt, tau, last, estimate, False)
+    return 1
+
+
+@njit(cache=True)
+def _rotation_of_quaternion(x: float, y: float, z: float, w: float, out: np.ndarray) -> None:
+    """The rotation matrix of the unit quaternion ``(x, y, z, w)`` into ``out`` (3, 3).
+
+    Eigen's ``Quaternion::toRotationMatrix`` term for term (Pinocchio's ``XYZQUATToSE3``).
+    """
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    out[0, 0] = 1.0 - (tyy + tzz)
+    out[0, 1] = txy - twz
+    out[0, 2] = txz + twy
+    out[1, 0] = txy + twz
+    out[1, 1] = 1.0 - (txx + tzz)
+    out[1, 2] = tyz - twx
+    out[2, 0] = txz - twy
+    out[2, 1] = tyz + twx
+    out[2, 2] = 1.0 - (txx + tyy)
+
+
+@njit(cache=True)
+def _quaternion_of_rotation(m: np.ndarray, out: np.ndarray) -> None:
+    """The unit quaternion ``(x, y, z, w)`` of the rotation ``m`` (3, 3) into ``out[3:7]``.
+
+    Eigen's algorithm (``Quaternion(Matrix3)``, Pinocchio's ``SE3ToXYZQUAT``), so the sign
+    is Eigen's: ``w > 0`` for rotations of less than 120 degrees (positive trace), else
+    the component of the largest diagonal entry is positive.
+    """
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        t = math.sqrt(trace + 1.0)
+        out[6] = 0.5 * t
+        t = 0.5 / t
+        out[3] = (m[2, 1] - m[1, 2]) * t
+        out[4] = (m[0, 2] - m[2, 0]) * t
+        out[5] = (m[1, 0] - m[0, 1]) * t
+        return
+    i = 0
+    if m[1, 1] > m[0, 0]:
+        i = 1
+    if m[2, 2] > m[i, i]:
+        i = 2
+    j = (i + 1) % 3
+    k = (j + 1) % 3
+    t = math.sqrt(m[i, i] - m[j, j] - m[k, k] + 1.0)
+    out[3 + i] = 0.5 * t
+    t = 0.5 / t
+    out[6] = (m[k, j] - m[j, k]) * t
+    out[3 + j] = (m[j, i] + m[i, j]) * t
+    out[3 + k] = (m[k, i] + m[i, k]) * t
+
+
+@njit(cache=True)
+def advance_pose(pose: np.ndarray, twist: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """``oMr · exp6(twist dt)`` of the pose ``(p, quaternion x y z w)`` (7,) into ``out``.
+
+    ``twist`` (6,): linear then angular velocity in the moving frame's axes (a body
+    twist, Pinocchio's free-flyer ``v``), constant over ``dt`` [s]. With ``(u, w)`` the
+    twist times ``dt`` and ``theta = |w|``, SE(3)'s exponential is
+    ``R = I + A [w] + B [w]^2`` and ``t = (I + B [w] + C [w]^2) u`` with
+    ``A = sin(theta) / theta``, ``B = (1 - cos(theta)) / theta^2``,
+    ``C = (theta - sin(theta)) / theta^3`` (their Taylor series below 1e-2 rad, where the
+    closed forms lose digits); then ``p' = p + R_0 t``, ``R' = R_0 R``. ``test_base.py``
+    compares it with Pinocchio's ``exp6``.
+    """
+    u0, u1, u2 = twist[0] * dt, twist[1] * dt, twist[2] * dt
+    w0, w1, w2 = twist[3] * dt, twist[4] * dt, twist[5] * dt
+    t2 = w0 * w0 + w1 * w1 + w2 * w2
+    if t2 < 1e-4:
+        a = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)
+        b = 0.5 - t2 / 24.0 * (1.0 - t2 / 30.0)
+        c = 1.0 / 6.0 - t2 / 120.0 * (1.0 - t2 / 42.0)
+    else:
+        theta = math.sqrt(t2)
+        a = math.sin(theta) / theta
+        b = (1.0 - math.cos(theta)) / t2
+        c = (theta - math.sin(theta)) / (t2 * theta)
+    # [w] u, [w]^2 u and the rotation of the increment.
+    wu0, wu1, wu2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
+    wwu0, wwu1, wwu2 = w1 * wu2 - w2 * wu1, w2 * wu0 - w0 * wu2, w0 * wu1 - w1 * wu0
+    step = np.empty(3)
+    step[0] = u0 + b * wu0 + c * wwu0
+    step[1] = u1 + b * wu1 + c * wwu1
+    step[2] = u2 + b * wu2 + c * wwu2
+    w = np.empty(3)
+    w[0], w[1], w[2] = w0, w1, w2
+    increment = np.empty((3, 3))
+    for r in range(3):
+        for col in range(3):
+            increment[r, col] = b * (w[r] * w[col] - (t2 if r == col else 0.0))
+    increment[0, 0] += 1.0
+    increment[1, 1] += 1.0
+    increment[2, 2] += 1.0
+    increment[0, 1] -= a * w2
+    increment[0, 2] += a * w1
+    increment[1, 0] += a * w2
+    increment[1, 2] -= a * w0
+    increment[2, 0] -= a * w1
+    increment[2, 1] += a * w0
+    start = np.empty((3, 3))
+    _rotation_of_quaternion(pose[3], pose[4], pose[5], pose[6], start)
+    for r in range(3):
+        out[r] = pose[r] + start[r, 0] * step[0] + start[r, 1] * step[1] + start[r, 2] * step[2]
+    _quaternion_of_rotation(np.dot(start, increment), out)
+
+
+@njit(cache=True)
+def odometry_at(odometry_stamp: int, pose: np.ndarray, twist: np.ndarray, stamp: int,
+                timeout_ns: int, tau: float, last: np.ndarray, estimate: np.ndarray,
+                stage: int, status: np.ndarray, jerk: np.ndarray, q: np.ndarray,
+                v: np.ndarray, a: np.ndarray) -> tuple[int, bool]:
+    """The root at ``stamp`` from an odometry message (:class:`.base_state.OdometryBase`).
+
+    The message: its stamp, the root's ``pose`` (7,) and body ``twist`` (6,) there
+    (:func:`.base_state.odometry_to_base`). A message newer than the last one used
+    updates the twist's derivative (a :func:`differentiate_step` on the messages' own
+    stamps, state ``last``, ``estimate``, ``stage``; restarted after a gap longer than
+    ``timeout_ns`` or a step back) and, from the change of that derivative, the jerk.
+    ``status`` (3,) int64: the last message's stamp, whether there was one, whether
+    ``jerk`` (6,) is known. Then, with ``dt = stamp - odometry_stamp`` and the
+    acceleration ``acc`` (the estimate), the base is advanced to ``stamp``:
+    ``a = acc + jerk dt``, ``v = twist + acc dt + jerk dt^2 / 2`` and the pose by the mean
+    twist of the interval, ``twist + acc dt / 2 + jerk dt^2 / 6`` (:func:`advance_pose`);
+    without a jerk its terms are left out, without an acceleration the twist is held.
+
+    Returns:
+        ``(stage, whether the acceleration is known)``; ``q`` (7,), ``v`` (6,) and ``a``
+        (6,, only if known) receive the root's configuration, twist and acceleration.
+    """
+    if status[1] == 0 or odometry_stamp != status[0]:
+        dt = 0.0
+        if status[1] != 0 and 0 < odometry_stamp - status[0] <= timeout_ns:
+            dt = (odometry_stamp - status[0]) * 1e-9
+        else:
+            stage = 0  # the first message, a gap or a step back: start again
+        previous_known = stage == 2
+        previous = estimate.copy()
+        stage = differentiate_step(twist, dt, tau, last, estimate, stage)
+        status[2] = previous_known and stage == 2 and dt > 0.0
+        if status[2]:
+            for j in range(6):
+                jerk[j] = (estimate[j] - previous[j]) / dt
+        status[0] = odometry_stamp
+        status[1] = 1
+    known = stage == 2
+    if stamp == odometry_stamp:
+        q[:] = pose
+        v[:] = twist
+        if known:
+            a[:] = estimate
+        return stage, known
+    dt = (stamp - odometry_stamp) * 1e-9
+    mean = np.empty(6)
+    for j in range(6):
+        if not known:
+            mean[j] = twist[j]
+            v[j] = twist[j]
+        elif status[2] == 0:
+            mean[j] = twist[j] + (0.5 * dt) * estimate[j]
+            v[j] = twist[j] + dt * estimate[j]
+            a[j] = estimate[j]
+        else:
+            mean[j] = twist[j] + (0.5 * dt) * estimate[j] + (dt * dt / 6.0) * jerk[j]
+            v[j] = twist[j] + dt * estimate[j] + (0.5 * dt * dt) * jerk[j]
+            a[j] = estimate[j] + dt * jerk[j]
+    advance_pose(pose, mean, dt, q)
+    return stage, known
+
+
+@njit(cache=True)
 def normal_forces(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
                   out: np.ndarray) -> np.ndarray:
     """Each contact's normal force: its force along its sole frame's z axis [N].
