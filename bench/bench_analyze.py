@@ -170,6 +170,7 @@ def read_and_measure(path: Path, params_file: Path, urdf: Path | None,
         event.feed(session)
     while session.waiting:  # the last joint states, without computing the criteria
         session.poll(session.deadline_ns())
+    monitor.complete(session.batch)  # the rows staged by measure
     return Measured(read_s, time.perf_counter() - start, n, robot, params, session, kept)
 
 

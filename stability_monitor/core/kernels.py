@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from .flags import (
+    ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
     CP_OUTSIDE,
     FLIGHT,
@@ -561,6 +562,19 @@ def joint_vectors(position: np.ndarray, velocity: np.ndarray, message_index: np.
 
 
 @njit(cache=True)
+def joint_angles(q: np.ndarray, idx_q: np.ndarray, unbounded: np.ndarray,
+                 out: np.ndarray) -> None:
+    """The model joints' angles from a configuration ``q`` into ``out`` (J,).
+
+    The inverse of :func:`joint_vectors`' positions: ``q[idx_q[j]]``, or
+    ``atan2(sin, cos)`` of a continuous joint's pair.
+    """
+    for j in range(idx_q.size):
+        k = idx_q[j]
+        out[j] = math.atan2(q[k + 1], q[k]) if unbounded[j] else q[k]
+
+
+@njit(cache=True)
 def _largest(largest: float, x: float) -> float:
     """``max(largest, |x|)``, NaN once either is."""
     if math.isnan(largest) or math.isnan(x):
@@ -1030,3 +1044,135 @@ def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
     sole_count[i] = count
     single_sole[i] = supporting == 1 and upright
     return supporting
+
+
+# ----------------------------------------------------------------------- staged rows
+#: A staged row's restart: none, a time jump (every filter and contact state), a gap in
+#: the joint states (the joints' and the contacts' filters).
+RESTART_NONE, RESTART_JUMP, RESTART_GAP = 0, 1, 2
+
+
+@njit(cache=True)
+def base_rows(n: int, stamps: np.ndarray, restarts: np.ndarray, dts: np.ndarray,
+              use_message: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+              velocity_known: np.ndarray, acceleration_known: np.ndarray,
+              idx_q: np.ndarray, idx_v: np.ndarray, unbounded: np.ndarray,
+              odometry_stamps: np.ndarray, odometry: np.ndarray, timeout_ns: int,
+              tau: float, stages: np.ndarray, velocity_last: np.ndarray,
+              velocity_estimate: np.ndarray, acceleration_last: np.ndarray,
+              acceleration_estimate: np.ndarray, odometry_last: np.ndarray,
+              odometry_estimate: np.ndarray, odometry_status: np.ndarray,
+              odometry_jerk: np.ndarray, wrenches: np.ndarray, has_wrench: np.ndarray,
+              max_force: float, max_torque: float, wrench_state: np.ndarray) -> None:
+    """The motion of ``n`` staged rows with odometry, in order: ``q``, ``v`` and ``a``.
+
+    Per row, what :meth:`.monitor.StabilityMonitor.measure` does after its checks: the
+    restart (``restarts``, ``RESTART_*``), the joint velocities (the message's in ``v``,
+    or the positions differentiated, :func:`differentiate_step`), the base from the
+    odometry message (:func:`odometry_at`; ``odometry`` (n, 13) its converted pose and
+    twist), the accelerations (the joint velocities differentiated; the base's from
+    the odometry), and the wrenches' states (:func:`wrench_states`). ``stages`` (3,):
+    the stages of the velocity, acceleration and odometry differentiators, whose states
+    follow. ``velocity_known``/``acceleration_known`` (n,) are written.
+    """
+    angles = np.empty(idx_q.size)
+    base_acceleration = np.empty(6)
+    for i in range(n):
+        if restarts[i] != RESTART_NONE:
+            stages[0] = 0
+            stages[1] = 0
+            if restarts[i] == RESTART_JUMP:
+                stages[2] = 0
+                odometry_status[:] = 0
+        dt = dts[i]
+        known = True
+        row_v = v[i]
+        if not use_message[i]:
+            joint_angles(q[i], idx_q, unbounded, angles)
+            stages[0] = differentiate_step(angles, dt, tau, velocity_last, velocity_estimate,
+                                           stages[0])
+            known = stages[0] == 2
+            for j in range(idx_v.size):
+                row_v[idx_v[j]] = velocity_estimate[j] if known else 0.0
+        stages[2], base_known = odometry_at(
+            odometry_stamps[i], odometry[i, :7], odometry[i, 7:], stamps[i], timeout_ns, tau,
+            odometry_last, odometry_estimate, stages[2], odometry_status, odometry_jerk,
+            q[i, :7], row_v[:6], base_acceleration)
+        velocity_known[i] = known
+        acceleration_known[i] = False
+        if known:
+            stages[1] = differentiate_step(row_v[6:], dt, tau, acceleration_last,
+                                           acceleration_estimate, stages[1])
+            if stages[1] == 2 and base_known:
+                a[i, :6] = base_acceleration
+                a[i, 6:] = acceleration_estimate
+                acceleration_known[i] = True
+        wrench_states(wrenches[i], has_wrench[i], max_force, max_torque, wrench_state[i])
+
+
+@njit(cache=True)
+def contact_rows(n: int, rows: np.ndarray, stamps: np.ndarray, restarts: np.ndarray,
+                 dts: np.ndarray, flags: np.ndarray, q: np.ndarray,
+                 velocity_known: np.ndarray, acceleration_known: np.ndarray,
+                 com: np.ndarray, hg: np.ndarray, dhg: np.ndarray, placements: np.ndarray,
+                 wrenches: np.ndarray, has_wrench: np.ndarray, wrench_state: np.ndarray,
+                 thresholds: np.ndarray, releases: np.ndarray, support: np.ndarray,
+                 contact_state: np.ndarray, mass: float, soles: np.ndarray,
+                 sole_sizes: np.ndarray, tau: float, filter_stage: int,
+                 filter_last: np.ndarray, filter_estimate: np.ndarray, stance: np.ndarray,
+                 batch_stamp: np.ndarray, batch_q: np.ndarray, batch_flags: np.ndarray,
+                 batch_active: np.ndarray, batch_states: np.ndarray, batch_com: np.ndarray,
+                 batch_com_velocity: np.ndarray, batch_hg: np.ndarray,
+                 batch_dhg: np.ndarray, fri_wrench: np.ndarray, force: np.ndarray,
+                 torque: np.ndarray, origin: np.ndarray, contact_total: np.ndarray,
+                 plane_point: np.ndarray, plane_normal: np.ndarray, sole_xy: np.ndarray,
+                 sole_count: np.ndarray, single_sole: np.ndarray) -> int:
+    """The contacts and rows of ``n`` staged rows, in order, into batch rows ``rows``.
+
+    Per row, after Pinocchio placed its frames (``placements`` (n, 2, C, 4, 4)) and gave
+    its centroidal values (``com``, ``hg``, ``dhg``): the restart, contact detection
+    (:func:`contact_states`, hysteresis in ``contact_state``), the row
+    (:func:`measured_row`) and the contacts' summed wrench through the matched low-pass
+    (:func:`low_pass_step`; state ``filter_*``, restarted when the sum is not finite).
+    ``stance`` (n,) receives the one support sole of a row whose FRI is to be
+    reconstructed (a single support with known accelerations), else -1.
+
+    Returns:
+        The low-pass's stage.
+    """
+    c = contact_state.size
+    normal_force = np.empty(c)
+    reported = np.zeros(c, dtype=np.bool_)
+    in_polygon = np.zeros(c, dtype=np.bool_)
+    for i in range(n):
+        if restarts[i] != RESTART_NONE:
+            filter_stage = 0
+            if restarts[i] == RESTART_JUMP:
+                contact_state[:] = False
+        unknown = contact_states(placements[i], wrenches[i], has_wrench[i], thresholds,
+                                 releases, support, contact_state, normal_force, reported)
+        row_flags = flags[i]
+        if unknown:
+            row_flags |= CONTACT_UNKNOWN
+        if not acceleration_known[i]:
+            row_flags |= ACCELERATION_UNKNOWN
+        r = rows[i]
+        supporting, finite = measured_row(
+            r, stamps[i], row_flags, q[i], reported, wrench_state[i], com[i], hg[i], dhg[i],
+            mass, velocity_known[i], acceleration_known[i], placements[i], wrenches[i],
+            has_wrench[i], support, soles, sole_sizes, in_polygon, batch_stamp, batch_q,
+            batch_flags, batch_active, batch_states, batch_com, batch_com_velocity,
+            batch_hg, batch_dhg, fri_wrench, force, torque, origin, contact_total,
+            plane_point, plane_normal, sole_xy, sole_count, single_sole)
+        if finite:
+            filter_stage = low_pass_step(contact_total[r], dts[i], tau, filter_last,
+                                         filter_estimate, filter_stage)
+            contact_total[r] = filter_estimate
+        else:
+            filter_stage = 0
+        stance[i] = -1
+        if supporting == 1 and acceleration_known[i]:
+            for k in range(c):
+                if in_polygon[k]:
+                    stance[i] = k
+    return filter_stage

@@ -102,9 +102,11 @@ class RobotModel:
         if skipped:
             raise ModelError(f'URDF joints with more than one DoF are not supported: {skipped}')
         joints = [self.model.joints[self.model.getJointId(n)] for n in self.joint_names]
-        self._idx_q = np.array([j.idx_q for j in joints], dtype=np.intp)
-        self._idx_v = np.array([j.idx_v for j in joints], dtype=np.intp)
-        self._unbounded = np.array([j.shortname() in _UNBOUNDED for j in joints], dtype=bool)
+        #: Per model joint (in :attr:`joint_names` order): its index in ``q``, in ``v``,
+        #: and whether it is continuous (``(cos, sin)`` in ``q``).
+        self.idx_q = np.array([j.idx_q for j in joints], dtype=np.intp)
+        self.idx_v = np.array([j.idx_v for j in joints], dtype=np.intp)
+        self.unbounded = np.array([j.shortname() in _UNBOUNDED for j in joints], dtype=bool)
         self._maps: dict[tuple[str, ...], JointMap] = {}
 
     @property
@@ -173,7 +175,7 @@ class RobotModel:
             raise InputMismatchError(f'joint_states lacks {len(missing)} model joint(s): {shown}')
         mapping = JointMap(
             message_index=np.array([position[n] for n in self.joint_names], dtype=np.intp),
-            idx_q=self._idx_q, idx_v=self._idx_v, unbounded=self._unbounded)
+            idx_q=self.idx_q, idx_v=self.idx_v, unbounded=self.unbounded)
         if len(self._maps) > 64:
             self._maps.clear()
         self._maps[names] = mapping
@@ -198,15 +200,13 @@ class RobotModel:
 
     def joint_positions_of(self, q: np.ndarray) -> np.ndarray:
         """Joint angles in the order of :attr:`joint_names`, from a configuration."""
-        angles = q[self._idx_q].copy()
-        if self._unbounded.any():
-            u = self._unbounded
-            angles[u] = np.arctan2(q[self._idx_q[u] + 1], q[self._idx_q[u]])
+        angles = np.empty(self.idx_q.size)
+        kernels.joint_angles(q, self.idx_q, self.unbounded, angles)
         return angles
 
     def joint_velocities_of(self, v: np.ndarray) -> np.ndarray:
         """Joint rates in the order of :attr:`joint_names`, from a velocity vector."""
-        return v[self._idx_v].copy()
+        return v[self.idx_v].copy()
 
     def root_link(self) -> str:
         """Name of the URDF root link (the body of the free-flyer joint)."""

@@ -25,7 +25,7 @@ from .flags import (
 )
 from .model import RobotModel, check_finite
 from .params import ContactParams, Params
-from .samples import Sample, WrenchSample
+from .samples import JointStateSample, Sample, WrenchSample
 
 #: Inputs beyond these are rejected as implausible (a corrupt message, a unit error).
 MAX_JOINT_POSITION = 1e4  # [rad or m]
@@ -48,6 +48,43 @@ class _Contact:
     wrench_frames: dict[str, int] = field(default_factory=dict)
 
 
+class _Staged:
+    """Rows of a batch accepted by :meth:`StabilityMonitor.measure` and not yet computed.
+
+    With odometry, ``measure`` checks a sample and gathers its values here; the rest
+    (filters, base, Pinocchio, contacts, the row) runs for all staged rows at once in
+    :meth:`StabilityMonitor.complete`, in order, as it would have sample by sample.
+    """
+
+    def __init__(self, capacity: int, contacts: int, nq: int, nv: int) -> None:
+        n, c = capacity, contacts
+        self.capacity = capacity
+        self.size = 0
+        self.batch: MeasuredBatch | None = None
+        self.rows = np.zeros(n, dtype=np.int64)  # the batch row of each
+        self.stamps = np.zeros(n, dtype=np.int64)
+        self.restarts = np.zeros(n, dtype=np.int8)  # kernels.RESTART_*
+        self.dts = np.zeros(n)
+        self.flags = np.zeros(n, dtype=np.int64)
+        self.use_message = np.zeros(n, dtype=bool)  # the message's joint velocities
+        self.q = np.zeros((n, nq))
+        self.v = np.zeros((n, nv))
+        self.a = np.zeros((n, nv))
+        self.velocity_known = np.zeros(n, dtype=bool)
+        self.acceleration_known = np.zeros(n, dtype=bool)
+        self.odometry_stamps = np.zeros(n, dtype=np.int64)
+        self.odometry = np.zeros((n, 13))  # the root's pose and twist at the message
+        self.wrenches = np.zeros((n, c, 6))
+        self.has_wrench = np.zeros((n, c), dtype=bool)
+        self.wrench_frames = np.zeros((n, c), dtype=np.int64)
+        self.wrench_state = np.zeros((n, c), dtype=np.int8)
+        self.com = np.zeros((n, 3))
+        self.hg = np.zeros((n, 6))
+        self.dhg = np.zeros((n, 6))
+        self.placements = np.zeros((n, 2, c, 4, 4))  # wrench frame, sole frame
+        self.stance = np.zeros(n, dtype=np.int64)
+
+
 class StabilityMonitor:
     """Compute every stability criterion of SPEC.md for a stream of aligned samples.
 
@@ -55,6 +92,14 @@ class StabilityMonitor:
     mapping, base state, filters, contact detection, Pinocchio) into a row of a
     :class:`~.criteria.MeasuredBatch`; :meth:`finish` computes every criterion for a whole
     batch in the compiled kernel.
+
+    With odometry, :meth:`measure` only checks a sample and gathers its values (a
+    staged row); :meth:`complete` (called by :meth:`finish`) then measures the staged
+    rows of the batch together: the filters, the base and the contacts in compiled scans
+    over the rows, Pinocchio's calls in a loop between them. The rows are those of a
+    sample-by-sample measurement; the node (batches of one) and ``analyze`` (batches of
+    thousands) run this same path. The stance-foot base is measured sample by sample:
+    the base of a sample needs its contact states.
 
     Args:
         model: The robot model.
@@ -119,9 +164,15 @@ class StabilityMonitor:
         self._soles = np.zeros((count, 2, max(self._sole_sizes.max(initial=0), 1)))
         for k, measured in enumerate(self.contacts):
             self._soles[k, :, :measured.sole_in_frame.shape[1]] = measured.sole_in_frame
-        self._velocity_filter = Differentiator(params.acceleration_cutoff)
-        self._acceleration_filter = Differentiator(params.acceleration_cutoff)
-        self._contact_filter = MatchedLowPass(params.acceleration_cutoff)
+        self._stance_mode = params.base.source == 'stance_foot'
+        nv = self.model.nv
+        self._velocity_filter = Differentiator(params.acceleration_cutoff,
+                                               len(model.joint_names))
+        # With odometry the base's acceleration comes from the odometry's own stamps.
+        self._acceleration_filter = Differentiator(params.acceleration_cutoff,
+                                                   nv if self._stance_mode else nv - 6)
+        self._contact_filter = MatchedLowPass(params.acceleration_cutoff, 6)
+        self._staged: _Staged | None = None
         self._odometry_base = OdometryBase(
             self.base_in_root, params.acceleration_cutoff,
             round(params.odometry_timeout * 1e9),
@@ -149,7 +200,9 @@ class StabilityMonitor:
 
         ``params`` must differ from the current ones only in parameters marked
         ``runtime`` in :data:`.params.PARAMETERS`; filter and contact states are kept.
+        Rows staged before are measured first, with the former values.
         """
+        self._complete_staged()
         self.params = params
         for contact, contact_params in zip(self.contacts, params.contacts, strict=True):
             contact.params = contact_params
@@ -171,7 +224,14 @@ class StabilityMonitor:
 
     # ----------------------------------------------------------------- state handling
     def reset(self) -> None:
-        """Forget filter and contact history (after a jump back in time)."""
+        """Forget filter and contact history (after a jump back in time).
+
+        Rows staged before are measured first, with the history they were staged with.
+        """
+        self._complete_staged()
+        self._reset_state()
+
+    def _reset_state(self) -> None:
         self._velocity_filter.reset()
         self._acceleration_filter.reset()
         self._contact_filter.reset()
@@ -216,7 +276,8 @@ class StabilityMonitor:
 
     # ----------------------------------------------------------------- entry points
     def finish(self, batch: MeasuredBatch) -> Criteria:
-        """Every criterion for the rows of ``batch``."""
+        """Every criterion for the rows of ``batch`` (its staged rows measured first)."""
+        self.complete(batch)
         return compute_criteria(batch, mass=self.mass, gravity=self.gravity,
                                 ground_height=self.ground_height, support=self.support,
                                 friction_coefficients=self.friction_coefficients)
@@ -224,16 +285,17 @@ class StabilityMonitor:
     def measure(self, sample: Sample, batch: MeasuredBatch) -> None:
         """Measure one aligned sample into the next row of ``batch``.
 
+        With odometry the row is staged: its values are computed by :meth:`complete`
+        (which :meth:`finish` calls), from the state the monitor had when it was staged.
+
         Raises:
             InputError: the joint-state sample cannot be used (NaN, sizes that disagree,
                 missing odometry); :class:`InputMismatchError` when the inputs do not fit
                 the model (missing joints, a wrench in an unknown frame). Neither the
                 monitor's state nor the batch is changed then.
         """
-        flags = 0
         joints = sample.joints
         stamp = joints.stamp_ns
-        model, data = self.model, self.data
 
         # Time: duplicates keep the filters; a late message (a little before the previous
         # one) is skipped, it would be differentiated with a negative dt; a jump further
@@ -248,7 +310,70 @@ class StabilityMonitor:
             jumped = behind > 0
             dt = 0.0 if jumped else -behind * 1e-9
 
-        # Joints.
+        # Joints, into the staged row's vectors (with odometry) or new ones.
+        stance_mode = self._stance_mode
+        if stance_mode:
+            q = self._neutral.copy()
+            v = np.zeros(self.model.nv)
+        else:
+            staged = self._staged_for(batch)
+            s = staged.size
+            q, v = staged.q[s], staged.v[s]
+            q[:] = self._neutral
+            v[:] = 0.0
+        use_message = self._joint_vectors(joints, q, v)
+
+        # Wrenches and odometry are checked before any state changes.
+        wrenches = [sample.wrenches.get(name) for name in self.contact_names]
+        if stance_mode:
+            self._load_wrenches(wrenches, self._wrench_values, self._has_wrench,
+                                self._wrench_frames)
+        else:
+            self._load_wrenches(wrenches, staged.wrenches[s], staged.has_wrench[s],
+                                staged.wrench_frames[s])
+            odometry = sample.odometry
+            if odometry is None:
+                raise InputError('no odometry within odometry_timeout (base.source: odometry)')
+            pose, twist = self._odometry_base.convert(odometry)
+            odometry_stamp = odometry.stamp_ns
+
+        # From here on the sample is accepted: state changes.
+        flags = 0
+        restart = kernels.RESTART_NONE
+        if jumped:
+            self.time_jumps += 1
+            flags |= TIME_JUMP
+            restart = kernels.RESTART_JUMP
+        elif dt * 1e9 > self._gap_ns:  # joint states stopped for a while: start again
+            restart = kernels.RESTART_GAP
+        if stance_mode:
+            self._measure_stance(batch, stamp, dt, restart, flags, q, v, use_message)
+            self._last_stamp = stamp
+            return
+        self._last_stamp = stamp
+        staged.odometry_stamps[s] = odometry_stamp
+        staged.odometry[s, :7] = pose
+        staged.odometry[s, 7:] = twist
+        staged.stamps[s] = stamp
+        staged.dts[s] = dt
+        staged.restarts[s] = restart
+        staged.flags[s] = flags
+        staged.use_message[s] = use_message
+        row = batch.size
+        staged.rows[s] = row
+        batch.stamp_ns[row] = stamp  # the row's other fields wait for complete()
+        batch.size = row + 1
+        staged.size = s + 1
+
+    def _joint_vectors(self, joints: JointStateSample, q: np.ndarray, v: np.ndarray) -> bool:
+        """The sample's joints into ``q`` and, if it has usable ones, velocities into ``v``.
+
+        Returns:
+            Whether ``v`` holds the message's velocities (else they are differentiated).
+
+        Raises:
+            InputError: see :meth:`measure`.
+        """
         position = joints.position
         if len(position) != len(joints.names):
             raise InputError(f'joint_states has {len(joints.names)} names but '
@@ -258,8 +383,6 @@ class StabilityMonitor:
         velocity_count = 0 if velocity is None else len(velocity)
         use_message = self.params.velocity_source != 'differentiate' and velocity_count > 0
         velocity_fits = use_message and velocity_count == len(joints.names)
-        q = self._neutral.copy()
-        v = np.zeros(model.nv)
         largest_q, largest_v = self.robot.joint_vectors(
             mapping, position, velocity if velocity_fits else None, q, v)
         if not largest_q <= MAX_JOINT_POSITION:  # NaN fails too
@@ -276,74 +399,120 @@ class StabilityMonitor:
                                  'implausible, sample skipped')
         elif self.params.velocity_source == 'message':
             raise InputError('joint_states has no velocities (velocity_source: message)')
+        return use_message
 
-        # Wrenches are checked before any state changes.
-        self._load_wrenches([sample.wrenches.get(name) for name in self.contact_names])
-        wrench_state = self._wrench_state
-        kernels.wrench_states(self._wrench_values, self._has_wrench, MAX_FORCE, MAX_TORQUE,
-                              wrench_state)
+    def _staged_for(self, batch: MeasuredBatch) -> _Staged:
+        """The staged rows of ``batch`` (those of another batch are completed first)."""
+        staged = self._staged
+        if staged is not None and staged.batch is not batch:
+            self._complete_staged()
+        if staged is None or staged.capacity < batch.capacity:
+            staged = self._staged = _Staged(batch.capacity, len(self.contacts),
+                                            self.model.nq, self.model.nv)
+        staged.batch = batch
+        return staged
 
-        stance_mode = self.params.base.source == 'stance_foot'
-        odometry = sample.odometry
-        if not stance_mode:
-            if odometry is None:
-                raise InputError('no odometry within odometry_timeout (base.source: odometry)')
-            odometry_pose, odometry_twist = self._odometry_base.convert(odometry)
+    def complete(self, batch: MeasuredBatch) -> None:
+        """Measure the rows of ``batch`` staged by :meth:`measure` (see the class)."""
+        staged = self._staged
+        if staged is not None and staged.batch is batch:
+            self._complete_staged()
 
-        # From here on the sample is accepted: state changes.
-        if jumped:
-            self.reset()
-            self.time_jumps += 1
-            flags |= TIME_JUMP
-        elif dt * 1e9 > self._gap_ns:  # joint states stopped for a while: start again
+    def _complete_staged(self) -> None:
+        staged = self._staged
+        if staged is None or not staged.size or staged.batch is None:
+            return
+        n, batch = staged.size, staged.batch
+        staged.size = 0
+        robot, base = self.robot, self._odometry_base
+        velocity, acceleration = self._velocity_filter, self._acceleration_filter
+        stages = np.array([velocity.stage, acceleration.stage, base.filter.stage],
+                          dtype=np.int64)
+        kernels.base_rows(
+            n, staged.stamps, staged.restarts, staged.dts, staged.use_message, staged.q,
+            staged.v, staged.a, staged.velocity_known, staged.acceleration_known,
+            robot.idx_q, robot.idx_v, robot.unbounded, staged.odometry_stamps,
+            staged.odometry, base.timeout_ns, velocity.tau, stages, velocity.last,
+            velocity.estimate, acceleration.last, acceleration.estimate, base.filter.last,
+            base.filter.estimate, base.status, base.jerk, staged.wrenches,
+            staged.has_wrench, MAX_FORCE, MAX_TORQUE, staged.wrench_state)
+        velocity.stage, acceleration.stage, base.filter.stage = stages.tolist()
+        # Pinocchio: the centroidal values and, as it places the joints, the frames.
+        model, data = self.model, self.data
+        sole_frames = self._sole_frames
+        known = staged.acceleration_known[:n].tolist()
+        for s, (has_wrench, frames) in enumerate(zip(staged.has_wrench[:n].tolist(),
+                                                     staged.wrench_frames[:n].tolist(),
+                                                     strict=True)):
+            self._centroidal(staged.q[s], staged.v[s], staged.a[s] if known[s] else None)
+            staged.com[s] = data.com[0]
+            staged.hg[s] = data.hg.vector
+            staged.dhg[s] = data.dhg.vector
+            placements = staged.placements[s]
+            for k, present in enumerate(has_wrench):
+                if present:
+                    placements[0, k] = pin.updateFramePlacement(model, data,
+                                                                frames[k]).homogeneous
+                    placements[1, k] = pin.updateFramePlacement(model, data,
+                                                                sole_frames[k]).homogeneous
+        contact = self._contact_filter
+        contact.stage = kernels.contact_rows(
+            n, staged.rows, staged.stamps, staged.restarts, staged.dts, staged.flags,
+            staged.q, staged.velocity_known, staged.acceleration_known, staged.com,
+            staged.hg, staged.dhg, staged.placements, staged.wrenches, staged.has_wrench,
+            staged.wrench_state, self._thresholds, self._releases, self.support,
+            self._contact_state, self.mass, self._soles, self._sole_sizes, contact.tau,
+            contact.stage, contact.last, contact.estimate, staged.stance, batch.stamp_ns,
+            batch.q, batch.flags, batch.active, batch.wrench_state, batch.com,
+            batch.com_velocity, batch.hg, batch.dhg, batch.fri_wrench, batch.force,
+            batch.torque, batch.origin, batch.contact_total, batch.plane_point,
+            batch.plane_normal, batch.sole_xy, batch.sole_count, batch.single_sole)
+        for s, stance in enumerate(staged.stance[:n].tolist()):
+            if stance >= 0:
+                batch.fri_wrench[staged.rows[s]] = self._fri_wrench(
+                    staged.q[s], staged.v[s, 6:], staged.a[s, 6:],
+                    self.contacts[stance].frame_id)
+
+    def _measure_stance(self, batch: MeasuredBatch, stamp: int, dt: float, restart: int,
+                        flags: int, q: np.ndarray, v: np.ndarray, use_message: bool) -> None:
+        """The rest of :meth:`measure` with the stance-foot base, for one sample.
+
+        The wrenches are loaded (:meth:`_load_wrenches`); ``q``, ``v`` hold the joints.
+        """
+        model, data = self.model, self.data
+        if restart == kernels.RESTART_JUMP:
+            self._reset_state()
+        elif restart == kernels.RESTART_GAP:
             self._velocity_filter.reset()
             self._acceleration_filter.reset()
             self._contact_filter.reset()
+        wrench_state = self._wrench_state
+        kernels.wrench_states(self._wrench_values, self._has_wrench, MAX_FORCE, MAX_TORQUE,
+                              wrench_state)
         velocity_known = True
         if not use_message:
             rates = self._velocity_filter.update(self.robot.joint_positions_of(q), dt)
             velocity_known = rates is not None
-            v[mapping.idx_v] = 0.0 if rates is None else rates
-        base_acceleration = None
-        if not stance_mode:
-            assert odometry is not None
-            q[:7], v[:6], base_acceleration = self._odometry_base.at(
-                odometry, odometry_pose, odometry_twist, stamp)
-
-        # Accelerations: differentiate the velocities (for the free-flyer, a = d/dt of the
-        # body twist). With odometry the base part comes from its own stamps; a velocity
-        # not known yet is not differentiated (a zero would give an absurd acceleration).
-        # Contact states come from the normal force along each contact frame's z axis;
-        # the stance foot needs them before its base, odometry only for the row.
-        a = None
-        if stance_mode:
-            # The base is not placed yet; the relative rotation of each wrench frame and
-            # contact frame, all detection needs, does not depend on it.
-            pin.forwardKinematics(model, data, q)
-            self._place_contacts()
-            unknown = self._detect_contacts()
-            active, normal_force = self._contact_state.tolist(), self._normal_force.tolist()
-            v = self._stance_base.place(q, v, active, normal_force)
-            if velocity_known:
-                acceleration = self._acceleration_filter.update(v, dt)
-                if acceleration is not None:
-                    a = self._stance_base.acceleration(q, v, acceleration, active,
-                                                       normal_force)
-            self._centroidal(q, v, a)
-            self._place_contacts()  # the base moved; the soles in the polygon have wrenches
-        else:
-            if velocity_known:
-                joint_acceleration = self._acceleration_filter.update(v[6:], dt)
-                if joint_acceleration is not None and base_acceleration is not None:
-                    a = np.concatenate([base_acceleration, joint_acceleration])
-            self._centroidal(q, v, a)  # the joint placements too: those of q
-            self._place_contacts()
-            unknown = self._detect_contacts()
-        self._last_stamp = stamp
-        if unknown:
+            v[self.robot.idx_v] = 0.0 if rates is None else rates
+        # The base is not placed yet; the relative rotation of each wrench frame and
+        # contact frame, all detection needs, does not depend on it. Then the
+        # accelerations: the velocities differentiated, once known (a zero would give an
+        # absurd acceleration), with the base's that keeps the stance sole at rest.
+        pin.forwardKinematics(model, data, q)
+        self._place_contacts()
+        if self._detect_contacts():
             flags |= CONTACT_UNKNOWN
+        active, normal_force = self._contact_state.tolist(), self._normal_force.tolist()
+        v = self._stance_base.place(q, v, active, normal_force)
+        a = None
+        if velocity_known:
+            acceleration = self._acceleration_filter.update(v, dt)
+            if acceleration is not None:
+                a = self._stance_base.acceleration(q, v, acceleration, active, normal_force)
+        self._centroidal(q, v, a)
+        self._place_contacts()  # the base moved; the soles in the polygon have wrenches
         finite = self._row(batch, stamp, q, v, a, self._reported, flags, wrench_state,
-                           stance_fixed=stance_mode, velocity_known=velocity_known)
+                           stance_fixed=True, velocity_known=velocity_known)
         total = batch.contact_total[batch.size - 1]
         if finite:  # delayed like the accelerations
             total[:] = self._contact_filter.update(total, dt)
@@ -374,13 +543,15 @@ class StabilityMonitor:
         else:
             pin.computeCentroidalMomentumTimeVariation(self.model, self.data, q, v, a)
 
-    def _load_wrenches(self, wrenches: list[WrenchSample | None]) -> None:
-        """Each contact's wrench (None: none) and its frame into the kernels' arrays.
+    def _load_wrenches(self, wrenches: list[WrenchSample | None], values: np.ndarray,
+                       has_wrench: np.ndarray, frames: np.ndarray | list[int]) -> None:
+        """Each contact's wrench (None: none) and its frame into the arrays given.
+
+        ``values`` (C, 6) force and moment, ``has_wrench`` (C,), ``frames`` (C,) frame ids.
 
         Raises:
             InputMismatchError: a wrench's frame is empty or not in the URDF.
         """
-        has_wrench, values, frames = self._has_wrench, self._wrench_values, self._wrench_frames
         for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
             has_wrench[k] = wrench is not None
             if wrench is not None:
@@ -419,7 +590,8 @@ class StabilityMonitor:
         ``velocity_known`` false: ``v`` is a placeholder, so ``H_G``, the CoM velocity and
         the capture point are undefined.
         """
-        self._load_wrenches(wrenches)
+        self._load_wrenches(wrenches, self._wrench_values, self._has_wrench,
+                            self._wrench_frames)
         self._centroidal(q, v, a)
         reported = np.asarray(active, dtype=bool)
         self._place_contacts(reported)  # every active sole: those in the polygon among them
