@@ -1,0 +1,150 @@
+"""Staged rows: the same rows whatever the batches, through every restart and fault.
+
+With odometry, ``StabilityMonitor.measure`` only checks and gathers a sample; the
+filters, the base, Pinocchio and the rows run later, for a whole batch (``complete``).
+The rows must not depend on where the batches end: a capacity of 1 (the node, a row at a
+time) and of thousands (``analyze``) give the same bits. The example bag is made messy
+the way real stacks are (slow odometry, a wrench missing, one holding NaN, a corrupt
+joint state, a gap in the joint states, a bag loop that jumps back in time, a parameter
+changed mid-stream), and each of these is checked to happen, so the test cannot pass on
+a clean stream by accident.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from helpers import PARAMS, ROOT, URDF
+from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
+from stability_monitor.core.criteria import Criteria
+from stability_monitor.core.flags import (
+    ACCELERATION_UNKNOWN,
+    CONTACT_UNKNOWN,
+    FAILED,
+    TIME_JUMP,
+    WRENCH_INVALID,
+)
+from stability_monitor.core.samples import JointStateSample, WrenchSample
+from stability_monitor.io.bag import InputBag, InputEvent
+
+MS = 1_000_000
+
+
+def _messy_events() -> list[InputEvent]:
+    params = load_params(PARAMS)
+    with InputBag(ROOT / 'examples' / 'demo_full', params) as bag:
+        events = list(bag.events())
+    start = events[0].log_time_ns
+    kept: list[InputEvent] = []
+    for event in events:
+        t = event.log_time_ns - start
+        sample = event.sample
+        if event.kind == 'odometry' and 1000 * MS <= t < 3000 * MS and (t // MS) % 10:
+            continue  # 100 Hz odometry for two seconds
+        if event.contact == 'left_foot' and 3200 * MS <= t < 3300 * MS:
+            continue  # the left wrench missing for 100 ms
+        if isinstance(sample, WrenchSample) and 3500 * MS <= t < 3520 * MS:
+            sample = WrenchSample(sample.stamp_ns, sample.frame,
+                                  np.array([0.0, np.nan, 300.0]), sample.torque_in_frame)
+        if isinstance(sample, JointStateSample) and 4000 * MS <= t < 4003 * MS:
+            position = sample.position.copy()
+            position[2] = np.nan
+            sample = JointStateSample(sample.stamp_ns, sample.names, position,
+                                      sample.velocity)
+        if event.kind == 'joints' and 5000 * MS <= t < 5150 * MS:
+            continue  # the joint states stop for 150 ms (joint_state_timeout 100 ms)
+        kept.append(InputEvent(event.kind, event.log_time_ns, sample, event.contact))
+    # A bag loop: the first 600 ms again, logged after the end (stamps jump back).
+    end = events[-1].log_time_ns + MS
+    kept += [InputEvent(e.kind, end + e.log_time_ns - start, e.sample, e.contact)
+             for e in events if e.log_time_ns - start < 600 * MS]
+    return kept
+
+
+@pytest.fixture(scope='module')
+def messy() -> list[InputEvent]:
+    return _messy_events()
+
+
+def _run(events: list[InputEvent], capacity: int, change_at: int) -> dict[str, np.ndarray]:
+    """Every field of every row, in order, with a runtime parameter changed mid-stream."""
+    params = load_params(PARAMS)
+    monitor = StabilityMonitor(RobotModel(URDF), params)
+    parts: list[Criteria] = []
+    session = InputSession(monitor, lambda criteria, arrivals: parts.append(criteria),
+                           capacity=capacity, keep_failed_rows=True)
+    for k, event in enumerate(events):
+        if k == change_at:
+            session.set_params(dataclasses.replace(params, contact_release_ratio=0.3))
+        event.feed(session)
+    session.finish()
+    rows = {f.name: _rows([getattr(c, f.name) for c in parts])
+            for f in dataclasses.fields(Criteria)
+            if isinstance(getattr(parts[0], f.name), np.ndarray)}
+    # The polygon's padding (its first vertex repeated) is as wide as a batch's widest.
+    polygon = rows['polygon']
+    polygon[np.arange(polygon.shape[1]) >= rows['polygon_count'][:, None]] = np.nan
+    return rows
+
+
+def _rows(parts: list[np.ndarray]) -> np.ndarray:
+    """The batches' rows together; padded ones (the polygon) padded further with NaN."""
+    width = max(p.shape[1] for p in parts) if parts[0].ndim > 1 else 0
+    padded = []
+    for part in parts:
+        if part.ndim > 1 and part.shape[1] < width:
+            fill = np.full((part.shape[0], width - part.shape[1], *part.shape[2:]), np.nan)
+            padded.append(np.concatenate([part, fill], axis=1))
+        else:
+            padded.append(part)
+    return np.concatenate(padded)
+
+
+def test_rows_do_not_depend_on_the_batches(messy: list[InputEvent]) -> None:
+    change_at = len(messy) // 2
+    one = _run(messy, 1, change_at)
+    flags = one['flags']
+    # Every situation happened: the test is not on a clean stream.
+    assert ((flags & TIME_JUMP) != 0).sum() == 1
+    assert ((flags & FAILED) != 0).sum() == 3  # the corrupt joint states, rows of their own
+    assert (flags & CONTACT_UNKNOWN).any()
+    assert (one['wrench_state'] == WRENCH_INVALID).any()
+    gap = np.flatnonzero(np.diff(one['stamp_ns']) > 100 * MS)
+    assert len(gap) == 1
+    assert flags[gap[0] + 1] & ACCELERATION_UNKNOWN  # the filters restarted after it
+    assert not flags[gap[0]] & ACCELERATION_UNKNOWN
+    assert np.isfinite(one['fri']).any()
+    assert np.isfinite(one['zmp']).any()
+    for capacity in (7, 64, 100_000):
+        many = _run(messy, capacity, change_at)
+        assert many.keys() == one.keys()
+        for name, values in one.items():
+            assert values.tobytes() == many[name].tobytes(), (capacity, name)
+
+
+def test_a_reset_or_new_parameters_apply_from_the_next_sample(messy: list[InputEvent]) -> None:
+    """Rows staged before ``reset`` or ``set_params`` are measured with the state they were
+    staged with: a batch of 100,000 gives what rows measured one at a time give."""
+    events = messy[:8000]
+    one, many = (_zmp(events, capacity) for capacity in (1, 100_000))
+    assert one.tobytes() == many.tobytes()
+    assert np.isfinite(one).sum() > 1500
+
+
+def _zmp(events: list[InputEvent], capacity: int) -> np.ndarray:
+    params = load_params(PARAMS)
+    monitor = StabilityMonitor(RobotModel(URDF), params)
+    parts: list[Criteria] = []
+    session = InputSession(monitor, lambda criteria, arrivals: parts.append(criteria),
+                           capacity=capacity)
+    for k, event in enumerate(events):
+        if k == 3000:
+            session.reset()
+        if k == 5000:
+            session.set_params(dataclasses.replace(params, acceleration_cutoff=10.0))
+        event.feed(session)
+    session.finish()
+    return np.concatenate([c.zmp for c in parts])
