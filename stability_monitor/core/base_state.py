@@ -36,9 +36,8 @@ MAX_BASE_SPEED = 1e3
 _LOCAL = pin.ReferenceFrame.LOCAL
 
 
-def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
-                     of_root: bool, twist_in_world: bool = False
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, out: np.ndarray, *,
+                     of_root: bool, twist_in_world: bool = False) -> None:
     """Free-flyer ``q[0:7]`` and ``v[0:6]`` of the root from odometry of a rigid base frame.
 
     The odometry gives the pose of frame ``B`` (rigid on the root ``r``) in the world and
@@ -47,38 +46,44 @@ def odometry_to_base(odometry: OdometrySample, frame_in_root: pin.SE3, *,
     orientation of ``B``). Pinocchio's free-flyer stores ``oMr`` and the root twist in root
     axes, so ``oMr = oMB · (rMB)^-1`` and ``v_r = rMB · v_B`` (adjoint action of the
     constant placement ``rMB``). ``of_root``: whether ``frame_in_root`` is the identity
-    (the odometry is of the root itself, as usual).
+    (the odometry is of the root itself, as usual). ``out`` (13,) receives ``q[0:7]``
+    then ``v[0:6]``.
 
     Raises:
         InputError: NaN, implausible values, or a quaternion far from unit norm.
     """
-    values = np.empty(13)
     status, norm = kernels.odometry_values(
         odometry.position_in_world, odometry.orientation_in_world,
         odometry.linear_velocity_in_base, odometry.angular_velocity_in_base,
-        MAX_BASE_SPEED, values)
+        MAX_BASE_SPEED, out)
     if status == 1:
         raise InputError('odometry holds NaN or Inf')
     if status == 2:
         raise InputError('odometry beyond 1000 m or 1000 m/s: implausible')
     if status == 3:
         raise InputError(f'odometry orientation is not a unit quaternion (norm {norm:.6g})')
-    pose, twist = values[:7], values[7:]
-    if twist_in_world or not of_root:
-        x, y, z, w = pose[3:].tolist()
-        rotation = pin.Quaternion(w, x, y, z).matrix()
+    if of_root and not twist_in_world:
+        return
+    pose, twist = out[:7], out[7:]
+    x, y, z, w = pose[3:].tolist()
+    rotation = pin.Quaternion(w, x, y, z).matrix()
     if twist_in_world:
-        twist = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:]])
+        twist[:] = np.concatenate([rotation.T @ twist[:3], rotation.T @ twist[3:]])
     if of_root:
-        return pose, twist
+        return
     world_to_frame = pin.SE3(rotation, odometry.position_in_world)
     world_to_root = world_to_frame * frame_in_root.inverse()
     root_twist = frame_in_root.act(pin.Motion(twist[:3], twist[3:]))
-    return pin.SE3ToXYZQUAT(world_to_root), root_twist.vector
+    pose[:] = pin.SE3ToXYZQUAT(world_to_root)
+    twist[:] = root_twist.vector
 
 
 class OdometryBase:
     """Root pose, twist and acceleration at joint-state stamps from odometry messages.
+
+    This holds the messages' conversion (:meth:`convert`) and the state of
+    :func:`.kernels.odometry_at`, which brings the root to each joint stamp (the
+    monitor calls it in its compiled scan of the staged rows).
 
     Args:
         frame_in_root: Placement of the odometry's frame in the root link.
@@ -97,48 +102,29 @@ class OdometryBase:
         #: The last message used: its stamp, whether there is one, whether the jerk is known.
         self.status = np.zeros(3, dtype=np.int64)
         self.jerk = np.zeros(6)
-        self._converted: tuple[OdometrySample, np.ndarray, np.ndarray] | None = None
+        self._converted: tuple[OdometrySample, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forget the differentiation history (time jump)."""
         self.filter.reset()
         self.status[:] = 0
 
-    def convert(self, odometry: OdometrySample) -> tuple[np.ndarray, np.ndarray]:
-        """``(q[0:7], v[0:6])`` of the root at the odometry's stamp (no state change).
+    def convert(self, odometry: OdometrySample, out: np.ndarray) -> None:
+        """``q[0:7]`` then ``v[0:6]`` of the root at the odometry's stamp into ``out`` (13,).
 
-        The last message's conversion is kept: with odometry slower than the joint states
-        (100-500 Hz against 1 kHz) several samples use one message. The arrays are shared:
-        read, do not modify.
+        No state changes but the last message's conversion, kept: with odometry slower
+        than the joint states (100-500 Hz against 1 kHz) several samples use one message.
 
         Raises:
             InputError: unusable odometry (see :func:`odometry_to_base`).
         """
         last = self._converted
         if last is not None and last[0] is odometry:
-            return last[1], last[2]
-        pose, twist = odometry_to_base(odometry, self.frame_in_root,
-                                       twist_in_world=self.twist_in_world,
-                                       of_root=self._of_root)
-        self._converted = (odometry, pose, twist)
-        return pose, twist
-
-    def at(self, odometry: OdometrySample, pose: np.ndarray, twist: np.ndarray,
-           stamp_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """The root at ``stamp_ns`` from ``odometry`` (converted by :meth:`convert`).
-
-        A message newer than the last one used updates the twist derivative, on the two
-        messages' stamps (:func:`.kernels.odometry_at`).
-
-        Returns:
-            ``(q[0:7], v[0:6], a[0:6] or None)``.
-        """
-        q, v, a = np.empty(7), np.empty(6), np.empty(6)
-        filt = self.filter
-        filt.stage, known = kernels.odometry_at(
-            odometry.stamp_ns, pose, twist, stamp_ns, self.timeout_ns, filt.tau, filt.last,
-            filt.estimate, filt.stage, self.status, self.jerk, q, v, a)
-        return q, v, (a if known else None)
+            out[:] = last[1]
+            return
+        odometry_to_base(odometry, self.frame_in_root, out, twist_in_world=self.twist_in_world,
+                         of_root=self._of_root)
+        self._converted = (odometry, out.copy())
 
 
 def fixed_frame_motion(model: pin.Model, data: pin.Data, q: np.ndarray,

@@ -310,17 +310,19 @@ class StabilityMonitor:
             jumped = behind > 0
             dt = 0.0 if jumped else -behind * 1e-9
 
-        # Joints, into the staged row's vectors (with odometry) or new ones.
+        # Joints, into the staged row's vectors (with odometry) or new ones. A staged row
+        # needs no neutral start: every joint is written (a missing one is an error),
+        # the velocities by the message or by complete(), the base by complete().
         stance_mode = self._stance_mode
         if stance_mode:
             q = self._neutral.copy()
             v = np.zeros(self.model.nv)
         else:
-            staged = self._staged_for(batch)
+            staged = self._staged
+            if staged is None or staged.batch is not batch:
+                staged = self._staged_for(batch)
             s = staged.size
             q, v = staged.q[s], staged.v[s]
-            q[:] = self._neutral
-            v[:] = 0.0
         use_message = self._joint_vectors(joints, q, v)
 
         # Wrenches and odometry are checked before any state changes.
@@ -334,7 +336,7 @@ class StabilityMonitor:
             odometry = sample.odometry
             if odometry is None:
                 raise InputError('no odometry within odometry_timeout (base.source: odometry)')
-            pose, twist = self._odometry_base.convert(odometry)
+            self._odometry_base.convert(odometry, staged.odometry[s])
             odometry_stamp = odometry.stamp_ns
 
         # From here on the sample is accepted: state changes.
@@ -352,8 +354,6 @@ class StabilityMonitor:
             return
         self._last_stamp = stamp
         staged.odometry_stamps[s] = odometry_stamp
-        staged.odometry[s, :7] = pose
-        staged.odometry[s, 7:] = twist
         staged.stamps[s] = stamp
         staged.dts[s] = dt
         staged.restarts[s] = restart
