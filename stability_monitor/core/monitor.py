@@ -318,9 +318,9 @@ class StabilityMonitor:
             q = self._neutral.copy()
             v = np.zeros(self.model.nv)
         else:
-            staged = self._staged
-            if staged is None or staged.batch is not batch:
-                staged = self._staged_for(batch)
+            current = self._staged
+            staged = (current if current is not None and current.batch is batch
+                      else self._staged_for(batch))
             s = staged.size
             q, v = staged.q[s], staged.v[s]
         use_message = self._joint_vectors(joints, q, v)
