@@ -170,7 +170,9 @@ def read_and_measure(path: Path, params_file: Path, urdf: Path | None,
         event.feed(session)
     while session.waiting:  # the last joint states, without computing the criteria
         session.poll(session.deadline_ns())
-    monitor.complete(session.batch)  # the rows staged by measure
+    complete = getattr(monitor, 'complete', None)  # the rows staged by measure (older
+    if complete is not None:                       # trees, run by --against, have none)
+        complete(session.batch)
     return Measured(read_s, time.perf_counter() - start, n, robot, params, session, kept)
 
 

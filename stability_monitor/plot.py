@@ -13,7 +13,7 @@ import matplotlib as mpl
 mpl.use('Agg')
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.patches import Polygon
+from matplotlib.collections import PolyCollection
 
 from .core.events import KINDS, Event
 from .figure import FAR_OUTSIDE_M, MARGIN_FLOOR_MM, FigureData
@@ -108,9 +108,10 @@ def plot_analysis(data: FigureData, path: Path, *, title: str = '',
     external = fig.add_subplot(grid[3, 1], sharex=timeline)
     _timeline(timeline, data, data.first_ns, events)
 
-    for _, polygon in data.polygons:
-        top.add_patch(Polygon(polygon, closed=True, fill=True, facecolor='#e8e8e8',
-                              edgecolor='#9a9a9a', linewidth=0.6, alpha=0.35))
+    # One collection, not a patch each: 256 patches took a fifth of the drawing.
+    top.add_collection(PolyCollection([polygon for _, polygon in data.polygons], closed=True,
+                                      facecolor='#e8e8e8', edgecolor='#9a9a9a',
+                                      linewidth=0.6, alpha=0.35))
     for point in POINTS:
         label, colour = point.label, point.colour
         # The line breaks where the point is far outside (a fall): no jumps across the view.
