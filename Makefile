@@ -16,8 +16,8 @@ $(STAMP): setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
-	@echo 'compiling the criteria kernel (numba, once: about 15 s)'
-	$(PY) -c 'from stability_monitor.core.criteria import warm_up; warm_up()'
+	@echo 'compiling the kernels (numba, once: about 30 s)'
+	$(PY) -c 'from stability_monitor.core import RobotModel as R, StabilityMonitor as M, load_params as p; from pathlib import Path as P; M(R(P("urdf/sm_humanoid.urdf")), p(P("config/sm_humanoid.yaml")))'
 	touch $(STAMP)
 
 venv: $(STAMP)

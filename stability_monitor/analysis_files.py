@@ -18,7 +18,9 @@ import contextlib
 import io
 import multiprocessing
 import os
+import queue
 import signal
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
@@ -261,19 +263,33 @@ class FilesProcess:
     def __init__(self, spec: FilesSpec) -> None:
         self._child = Child('stability_monitor.analysis_files', '_serve')
         self._failed = ''
-        self._send(spec)
+        # A thread sends the messages, so that this process goes on measuring while the
+        # child is busy: a batch (2-3 MB pickled) is far more than a pipe's worth, so a
+        # send waits until the child has read all of it, and the child starts late (its
+        # imports, the URDF: about a second) and falls behind at times. At most
+        # QUEUED_BATCHES wait, which bounds the memory.
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=QUEUED_BATCHES)
+        self._sender = threading.Thread(target=self._send_all, name='files-sender',
+                                        daemon=True)
+        self._sender.start()
+        self._queue.put(spec)
 
-    def _send(self, message: Any) -> None:
-        if self._failed:
-            return
-        try:
-            self._child.send(message)
-        except OSError as err:  # BrokenPipeError: the child died
-            self._failed = f'the process writing the files died ({err})'
+    def _send_all(self) -> None:
+        while True:
+            message = self._queue.get()
+            if not self._failed:
+                try:
+                    self._child.send(message)
+                except OSError as err:  # BrokenPipeError: the child died
+                    self._failed = f'the process writing the files died ({err})'
+                except Exception as err:  # said by close(), not lost in this thread
+                    self._failed = f'cannot send a batch to the files process: {describe(err)}'
+            if isinstance(message, tuple) and message[0] in ('close', 'abort'):
+                return
 
     def add(self, criteria: Criteria, log_times: list[int]) -> None:
-        """Hand a batch to the child (blocks while the child is a pipe's worth behind)."""
-        self._send(('add', criteria, log_times))
+        """Hand a batch to the child (waits while QUEUED_BATCHES wait to be sent)."""
+        self._queue.put(('add', criteria, log_times))
 
     def close(self) -> FilesSummary:
         """Finish the files in the child; its summary."""
@@ -287,7 +303,8 @@ class FilesProcess:
 
     def _finish(self, message: tuple[Any, ...]) -> Any:
         value = None
-        self._send(message)
+        self._queue.put(message)
+        self._sender.join()
         try:
             if not self._failed:
                 kind, value = self._child.recv()
@@ -303,6 +320,9 @@ class FilesProcess:
             raise FilesError(f'cannot write the analysis files: {self._failed}')
         return value
 
+
+#: Batches handed to the files' process that may wait to be sent (at most ~3 MB each).
+QUEUED_BATCHES = 4
 
 #: Rows from which the files' process pays for its start-up (about a second: imports,
 #: the URDF) [rows]; a shorter bag is written in the analysis's process.

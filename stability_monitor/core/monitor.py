@@ -187,8 +187,31 @@ class StabilityMonitor:
         self._neutral = self.robot.neutral()
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
-        # The compiled criteria kernel now, not when the first sample arrives.
+        # The compiled kernels now, not when the first sample arrives.
         self.compiled_kernel = warm_up()
+        self.compiled_kernel |= self._warm_up()
+
+    def _warm_up(self) -> bool:
+        """Load (or compile) the kernels of :meth:`measure`, with the types it calls them.
+
+        The staged path runs on no row; the filters' steps as the stance foot calls them.
+
+        Returns:
+            Whether a kernel had to be compiled.
+        """
+        compiled = (kernels.base_rows, kernels.contact_rows, kernels.differentiate_step,
+                    kernels.low_pass_step, kernels.joint_angles)
+
+        def misses() -> int:
+            return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
+
+        before = misses()
+        staged = _Staged(1, len(self.contacts), self.model.nq, self.model.nv)
+        self._measure_staged(staged, self.new_batch(1), 0)
+        Differentiator(1.0).update(np.zeros(1), 1e-3)
+        MatchedLowPass(1.0).update(np.zeros(1), 1e-3)
+        self.robot.joint_positions_of(self._neutral)
+        return misses() > before
 
     def new_batch(self, capacity: int) -> MeasuredBatch:
         """An empty batch sized for this robot."""
@@ -422,8 +445,12 @@ class StabilityMonitor:
         staged = self._staged
         if staged is None or not staged.size or staged.batch is None:
             return
-        n, batch = staged.size, staged.batch
+        n = staged.size
         staged.size = 0
+        self._measure_staged(staged, staged.batch, n)
+
+    def _measure_staged(self, staged: _Staged, batch: MeasuredBatch, n: int) -> None:
+        """The first ``n`` rows of ``staged`` into their rows of ``batch``."""
         robot, base = self.robot, self._odometry_base
         velocity, acceleration = self._velocity_filter, self._acceleration_filter
         stages = np.array([velocity.stage, acceleration.stage, base.filter.stage],
