@@ -8,8 +8,9 @@ the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.cl
 
 :class:`FilesProcess` does the same in a child process, so that on a machine with two
 cores the files are written while the next batches are measured: the criteria of each
-batch go through a pipe (pickled, about 1.2 kB a row; :class:`.child.Child`), and the
-child sends back what :meth:`~AnalysisFiles.close` returns or the error that stopped it.
+batch go through a pipe (pickled, about 1.2 kB a row; :class:`.child.Child`), sent by a
+thread so that the analysis does not wait for the child, and the child sends back what
+:meth:`~AnalysisFiles.close` returns or the error that stopped it.
 """
 
 from __future__ import annotations
