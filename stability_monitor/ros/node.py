@@ -219,7 +219,7 @@ class StabilityMonitorNode(Node):
         self.monitor = StabilityMonitor(robot, params)
         if self.monitor.compiled_kernel:
             self.get_logger().info(
-                f'compiled the criteria kernel in {time.monotonic() - started:.1f} s (first '
+                f'compiled the kernels in {time.monotonic() - started:.1f} s (first '
                 'start after installing; numba caches it for the next starts)')
         self.events = EventDetector(params.events, self.monitor.contact_names,
                                     self.monitor.support, robot.mass * params.gravity)
