@@ -699,21 +699,22 @@ def _rotation_of_quaternion(x: float, y: float, z: float, w: float, out: np.ndar
 
 
 @njit(cache=True)
-def _quaternion_of_rotation(m: np.ndarray, out: np.ndarray) -> None:
-    """The unit quaternion ``(x, y, z, w)`` of the rotation ``m`` (3, 3) into ``out[3:7]``.
+def quaternion_of_rotation(m: np.ndarray, out: np.ndarray) -> None:
+    """The unit quaternion ``(x, y, z, w)`` of the rotation ``m`` (3, 3) into ``out`` (4,).
 
-    Eigen's algorithm (``Quaternion(Matrix3)``, Pinocchio's ``SE3ToXYZQUAT``), so the sign
-    is Eigen's: ``w > 0`` for rotations of less than 120 degrees (positive trace), else
-    the component of the largest diagonal entry is positive.
+    Eigen's algorithm (``Quaternion(Matrix3)``: Pinocchio's ``SE3ToXYZQUAT``,
+    ``pin.Quaternion(R)``), operation for operation, so the same numbers and sign:
+    ``w > 0`` for rotations of less than 120 degrees (positive trace), else the
+    component of the largest diagonal entry is positive.
     """
     trace = m[0, 0] + m[1, 1] + m[2, 2]
     if trace > 0.0:
         t = math.sqrt(trace + 1.0)
-        out[6] = 0.5 * t
+        out[3] = 0.5 * t
         t = 0.5 / t
-        out[3] = (m[2, 1] - m[1, 2]) * t
-        out[4] = (m[0, 2] - m[2, 0]) * t
-        out[5] = (m[1, 0] - m[0, 1]) * t
+        out[0] = (m[2, 1] - m[1, 2]) * t
+        out[1] = (m[0, 2] - m[2, 0]) * t
+        out[2] = (m[1, 0] - m[0, 1]) * t
         return
     i = 0
     if m[1, 1] > m[0, 0]:
@@ -723,11 +724,18 @@ def _quaternion_of_rotation(m: np.ndarray, out: np.ndarray) -> None:
     j = (i + 1) % 3
     k = (j + 1) % 3
     t = math.sqrt(m[i, i] - m[j, j] - m[k, k] + 1.0)
-    out[3 + i] = 0.5 * t
+    out[i] = 0.5 * t
     t = 0.5 / t
-    out[6] = (m[k, j] - m[j, k]) * t
-    out[3 + j] = (m[j, i] + m[i, j]) * t
-    out[3 + k] = (m[k, i] + m[i, k]) * t
+    out[3] = (m[k, j] - m[j, k]) * t
+    out[j] = (m[j, i] + m[i, j]) * t
+    out[k] = (m[k, i] + m[i, k]) * t
+
+
+@njit(cache=True)
+def quaternions_of_rotations(rotations: np.ndarray, out: np.ndarray) -> None:
+    """:func:`quaternion_of_rotation` of each of ``rotations`` (n, 3, 3) into ``out`` (n, 4)."""
+    for k in range(rotations.shape[0]):
+        quaternion_of_rotation(rotations[k], out[k])
 
 
 @njit(cache=True)
@@ -781,7 +789,7 @@ def advance_pose(pose: np.ndarray, twist: np.ndarray, dt: float, out: np.ndarray
     _rotation_of_quaternion(pose[3], pose[4], pose[5], pose[6], start)
     for r in range(3):
         out[r] = pose[r] + start[r, 0] * step[0] + start[r, 1] * step[1] + start[r, 2] * step[2]
-    _quaternion_of_rotation(np.dot(start, increment), out)
+    quaternion_of_rotation(np.dot(start, increment), out[3:])
 
 
 @njit(cache=True)

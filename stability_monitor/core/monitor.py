@@ -194,13 +194,15 @@ class StabilityMonitor:
     def _warm_up(self) -> bool:
         """Load (or compile) the kernels of :meth:`measure`, with the types it calls them.
 
-        The staged path runs on no row; the filters' steps as the stance foot calls them.
+        The staged path runs on no row; the filters' steps as the stance foot calls them;
+        the quaternions of the output bag's ``/tf`` (the files' process loads them).
 
         Returns:
             Whether a kernel had to be compiled.
         """
         compiled = (kernels.base_rows, kernels.contact_rows, kernels.differentiate_step,
-                    kernels.low_pass_step, kernels.joint_angles)
+                    kernels.low_pass_step, kernels.joint_angles,
+                    kernels.quaternions_of_rotations)
 
         def misses() -> int:
             return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
@@ -211,6 +213,7 @@ class StabilityMonitor:
         Differentiator(1.0).update(np.zeros(1), 1e-3)
         MatchedLowPass(1.0).update(np.zeros(1), 1e-3)
         self.robot.joint_positions_of(self._neutral)
+        kernels.quaternions_of_rotations(np.zeros((1, 3, 3)), np.empty((1, 4)))  # for /tf
         return misses() > before
 
     def new_batch(self, capacity: int) -> MeasuredBatch:

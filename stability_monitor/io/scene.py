@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..core import kernels
 from ..core.criteria import Criteria
 from ..core.model import RobotModel
 from ..quantities import POINTS
@@ -330,35 +331,11 @@ class _TfLayout:
 def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
     """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3), as Eigen makes them.
 
-    Eigen's (and so ``pin.Quaternion(R)``'s) branch on the trace and the largest diagonal
-    element, operation for operation, so both give the same numbers.
+    :func:`.kernels.quaternion_of_rotation` of each: Eigen's (and so
+    ``pin.Quaternion(R)``'s) branch on the trace and the largest diagonal element,
+    operation for operation, so both give the same numbers.
     """
-    r = rotations.reshape(-1, 3, 3)
+    r = np.ascontiguousarray(rotations.reshape(-1, 3, 3), dtype=float)
     out = np.empty((len(r), 4))
-    trace = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
-    positive = trace > 0.0
-    if positive.any():
-        m = r[positive]
-        t = np.sqrt(trace[positive] + 1.0)
-        w = 0.5 * t
-        t = 0.5 / t
-        out[positive, 0] = (m[:, 2, 1] - m[:, 1, 2]) * t
-        out[positive, 1] = (m[:, 0, 2] - m[:, 2, 0]) * t
-        out[positive, 2] = (m[:, 1, 0] - m[:, 0, 1]) * t
-        out[positive, 3] = w
-    for k in np.flatnonzero(~positive).tolist():
-        m = r[k]
-        i = 0
-        if m[1, 1] > m[0, 0]:
-            i = 1
-        if m[2, 2] > m[i, i]:
-            i = 2
-        j = (i + 1) % 3
-        h = (j + 1) % 3
-        t = float(np.sqrt(m[i, i] - m[j, j] - m[h, h] + 1.0))
-        out[k, i] = 0.5 * t
-        t = 0.5 / t
-        out[k, 3] = (m[h, j] - m[j, h]) * t
-        out[k, j] = (m[j, i] + m[i, j]) * t
-        out[k, h] = (m[h, i] + m[i, h]) * t
+    kernels.quaternions_of_rotations(r, out)
     return out.reshape(*rotations.shape[:-2], 4)
