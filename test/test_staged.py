@@ -69,9 +69,11 @@ def messy() -> list[InputEvent]:
     return _messy_events()
 
 
-def _run(events: list[InputEvent], capacity: int, change_at: int) -> dict[str, np.ndarray]:
+def _run(events: list[InputEvent], capacity: int, change_at: int,
+         source: str = 'odometry') -> dict[str, np.ndarray]:
     """Every field of every row, in order, with a runtime parameter changed mid-stream."""
     params = load_params(PARAMS)
+    params = dataclasses.replace(params, base=dataclasses.replace(params.base, source=source))
     monitor = StabilityMonitor(RobotModel(URDF), params)
     parts: list[Criteria] = []
     session = InputSession(monitor, lambda criteria, arrivals: parts.append(criteria),
@@ -103,9 +105,11 @@ def _rows(parts: list[np.ndarray]) -> np.ndarray:
     return np.concatenate(padded)
 
 
-def test_rows_do_not_depend_on_the_batches(messy: list[InputEvent]) -> None:
+@pytest.mark.parametrize('source', ['odometry', 'stance_foot'])
+def test_rows_do_not_depend_on_the_batches(messy: list[InputEvent], source: str) -> None:
+    """Staged rows (odometry) and rows measured at once (the stance foot) alike."""
     change_at = len(messy) // 2
-    one = _run(messy, 1, change_at)
+    one = _run(messy, 1, change_at, source)
     flags = one['flags']
     # Every situation happened: the test is not on a clean stream.
     assert ((flags & TIME_JUMP) != 0).sum() == 1
@@ -119,7 +123,7 @@ def test_rows_do_not_depend_on_the_batches(messy: list[InputEvent]) -> None:
     assert np.isfinite(one['fri']).any()
     assert np.isfinite(one['zmp']).any()
     for capacity in (7, 64, 100_000):
-        many = _run(messy, capacity, change_at)
+        many = _run(messy, capacity, change_at, source)
         assert many.keys() == one.keys()
         for name, values in one.items():
             assert values.tobytes() == many[name].tobytes(), (capacity, name)
