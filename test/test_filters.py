@@ -1,4 +1,5 @@
-"""The causal differentiator's lag, measured, and contact detection's hysteresis."""
+"""The causal differentiator's lag and its matched low-pass's, measured; contact detection's
+hysteresis."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from stability_monitor.core import kernels
-from stability_monitor.core.filters import Differentiator
+from stability_monitor.core.filters import Differentiator, MatchedLowPass
 
 
 def _lag_on_sine(cutoff: float, rate: float, frequency: float) -> float:
@@ -56,6 +57,25 @@ def test_duplicate_stamp_and_reset() -> None:
     assert np.allclose(again, first)
     diff.reset()
     assert diff.update(np.array([2.0]), 1e-3) is None
+
+
+def test_matched_low_pass_lags_like_the_differentiator() -> None:
+    """On a ramp the matched low-pass lags by ``tau + dt / 2``, the differentiator's lag
+    (the mean of two samples: half a step; the low-pass: ``tau``, exact for a ramp); the
+    first sample is its own estimate, a duplicate stamp changes nothing."""
+    cutoff, dt = 50.0, 1e-3
+    tau = 1.0 / (2 * np.pi * cutoff)
+    smooth = MatchedLowPass(cutoff)
+    t = np.arange(0.0, 0.5, dt)
+    assert smooth.update(np.array([t[0], -2.0]), 0.0).tolist() == [t[0], -2.0]
+    out = np.zeros(2)
+    for tk in t[1:]:
+        out = smooth.update(np.array([tk, -2.0]), dt)
+    assert out[0] == pytest.approx(t[-1] - (tau + dt / 2), abs=1e-12)
+    assert out[1] == pytest.approx(-2.0, abs=1e-12)
+    assert smooth.update(np.array([5.0, 5.0]), 0.0).tolist() == out.tolist()
+    smooth.reset()
+    assert smooth.update(np.array([2.0, 3.0]), dt).tolist() == [2.0, 3.0]
 
 
 def test_contact_hysteresis() -> None:

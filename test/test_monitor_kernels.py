@@ -3,8 +3,9 @@
 ``contacts_row`` replaced numpy code in ``StabilityMonitor.fill_row``; both must give the
 same rows bit for bit (so ``analyze``'s CSV did not change), on random placements,
 wrenches, missing wrenches and soles in and out of the polygon. The joints' kernel is
-checked against Pinocchio's configuration (continuous joints as cos, sin), the filters'
-step against the numpy expressions it replaced.
+checked against Pinocchio's configuration (continuous joints as cos, sin) and back, the
+filters' step against the numpy expressions it replaced, the pose's advance against
+Pinocchio's ``exp6``.
 """
 
 from __future__ import annotations
@@ -164,6 +165,14 @@ def test_joint_vectors_are_pinocchios_configuration(tmp_path) -> None:
                 assert v[joint.idx_v] == rate
         expected = pin.integrate(model, pin.neutral(model), step)
         np.testing.assert_allclose(q, expected, atol=1e-12)
+        # Back to angles (kernels.joint_angles): the knee's as given, the wheel's wrapped,
+        # bit for bit numpy's arctan2 (the expression it replaced).
+        back = robot.joint_positions_of(q)
+        knee, wheel = robot.joint_names.index('knee'), robot.joint_names.index('wheel')
+        assert back[knee] == angles[0]
+        k = robot.idx_q[wheel]
+        assert back[wheel] == np.arctan2(q[k + 1], q[k])
+        assert abs(np.angle(np.exp(1j * (back[wheel] - angles[2])))) < 1e-12
         assert largest_q == np.abs(q[7:]).max()
         assert largest_v == max(abs(rates[0]), abs(rates[2]))
     q, v = robot.neutral(), np.zeros(model.nv)
