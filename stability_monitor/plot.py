@@ -108,7 +108,7 @@ def plot_analysis(data: FigureData, path: Path, *, title: str = '',
     external = fig.add_subplot(grid[3, 1], sharex=timeline)
     _timeline(timeline, data, data.first_ns, events)
 
-    # One collection, not a patch each: 256 patches took a fifth of the drawing.
+    # One collection, not a patch each: 256 patches took a seventh of the drawing.
     top.add_collection(PolyCollection([polygon for _, polygon in data.polygons], closed=True,
                                       facecolor='#e8e8e8', edgecolor='#9a9a9a',
                                       linewidth=0.6, alpha=0.35))
