@@ -748,8 +748,8 @@ def advance_pose(pose: np.ndarray, twist: np.ndarray, dt: float, out: np.ndarray
     ``R = I + A [w] + B [w]^2`` and ``t = (I + B [w] + C [w]^2) u`` with
     ``A = sin(theta) / theta``, ``B = (1 - cos(theta)) / theta^2``,
     ``C = (theta - sin(theta)) / theta^3`` (their Taylor series below 1e-2 rad, where the
-    closed forms lose digits); then ``p' = p + R_0 t``, ``R' = R_0 R``. ``test_base.py``
-    compares it with Pinocchio's ``exp6``.
+    closed forms lose digits); then ``p' = p + R_0 t``, ``R' = R_0 R``.
+    ``test_monitor_kernels.py`` compares it with Pinocchio's ``exp6``.
     """
     u0, u1, u2 = twist[0] * dt, twist[1] * dt, twist[2] * dt
     w0, w1, w2 = twist[3] * dt, twist[4] * dt, twist[5] * dt
