@@ -183,7 +183,6 @@ class StabilityMonitor:
             self.model, self.fixed_data, [c.frame_id for c in self.contacts],
             [c.params.support for c in self.contacts], params.ground_height)
         self._last_stamp: int | None = None
-        self._single = self.new_batch(1)
         self._neutral = self.robot.neutral()
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
