@@ -467,8 +467,7 @@ class StabilityMonitor:
             staged.has_wrench, MAX_FORCE, MAX_TORQUE, staged.wrench_state)
         velocity.stage, acceleration.stage, base.filter.stage = stages.tolist()
         # Pinocchio: the centroidal values and, as it places the joints, the frames.
-        model, data = self.model, self.data
-        sole_frames = self._sole_frames
+        data = self.data
         known = staged.acceleration_known[:n].tolist()
         for s, (has_wrench, frames) in enumerate(zip(staged.has_wrench[:n].tolist(),
                                                      staged.wrench_frames[:n].tolist(),
@@ -477,13 +476,7 @@ class StabilityMonitor:
             staged.com[s] = data.com[0]
             staged.hg[s] = data.hg.vector
             staged.dhg[s] = data.dhg.vector
-            placements = staged.placements[s]
-            for k, present in enumerate(has_wrench):
-                if present:
-                    placements[0, k] = pin.updateFramePlacement(model, data,
-                                                                frames[k]).homogeneous
-                    placements[1, k] = pin.updateFramePlacement(model, data,
-                                                                sole_frames[k]).homogeneous
+            self._place_contacts(staged.placements[s], has_wrench, frames)
         contact = self._contact_filter
         contact.stage = kernels.contact_rows(
             n, staged.rows, staged.stamps, staged.restarts, staged.dts, staged.flags,
@@ -589,20 +582,31 @@ class StabilityMonitor:
                 row[:3] = wrench.force_in_frame
                 row[3:] = wrench.torque_in_frame
 
-    def _place_contacts(self, soles: np.ndarray | None = None) -> None:
+    def _place_contacts(self, placements: np.ndarray | None = None,
+                        has_wrench: list[bool] | None = None,
+                        wrench_frames: list[int] | None = None,
+                        soles: np.ndarray | None = None) -> None:
         """The placements in the world of each contact's frames, from ``self.data``.
 
-        Those of the wrench frame and the sole frame of a contact with a wrench (see
+        Into ``placements`` (2, C, 4, 4): those of the wrench frame and the sole frame of
+        a contact with a wrench (``has_wrench``, its frame in ``wrench_frames``; see
         :meth:`_load_wrenches`), and of the sole frame of a contact in ``soles`` (C,).
+        By default the monitor's own (``self._placements``, ``self._has_wrench``,
+        ``self._wrench_frames``); a staged row gives its own.
         """
         model, data = self.model, self.data
-        placements = self._placements
-        wrench_frames, sole_frames = self._wrench_frames, self._sole_frames
-        for k, has_wrench in enumerate(self._has_wrench.tolist()):
-            if has_wrench:
+        if placements is None:
+            placements = self._placements
+        if has_wrench is None:
+            has_wrench = self._has_wrench.tolist()
+        if wrench_frames is None:
+            wrench_frames = self._wrench_frames
+        sole_frames = self._sole_frames
+        for k, present in enumerate(has_wrench):
+            if present:
                 placements[0, k] = pin.updateFramePlacement(model, data,
                                                             wrench_frames[k]).homogeneous
-            if has_wrench or (soles is not None and soles[k]):
+            if present or (soles is not None and soles[k]):
                 placements[1, k] = pin.updateFramePlacement(model, data,
                                                             sole_frames[k]).homogeneous
 
@@ -623,7 +627,7 @@ class StabilityMonitor:
                             self._wrench_frames)
         self._centroidal(q, v, a)
         reported = np.asarray(active, dtype=bool)
-        self._place_contacts(reported)  # every active sole: those in the polygon among them
+        self._place_contacts(soles=reported)  # every active sole: those in the polygon among them
         self._row(batch, stamp, q, v, a, reported, flags,
                   np.asarray(wrench_state, dtype=np.int8), velocity_known=velocity_known)
 
