@@ -13,6 +13,7 @@ them against independent computations.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -195,49 +196,24 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         .reshape(n, 6), fri_moment=vectors3[:, kernels.FRI_MOMENT], q=batch.q[:n].copy())
 
 
+def cache_misses(dispatchers: tuple[Any, ...]) -> int:
+    """How many times numba found nothing usable in its cache for these kernels."""
+    return sum(sum(kernel.stats.cache_misses.values()) for kernel in dispatchers)
+
+
 def warm_up() -> bool:
-    """Load the compiled kernels now rather than at the first sample.
+    """Load the compiled criteria kernel now rather than at the first batch.
 
     From numba's on-disk cache that takes about half a second; the first time (once per
-    installation and source change) numba compiles it, about 15 s.
+    installation and source change) numba compiles it, about 15 s. The measurement's
+    kernels are loaded by :class:`.monitor.StabilityMonitor`.
 
     Returns:
         Whether it had to be compiled (nothing usable in the cache).
     """
-    compiled = (kernels.criteria_rows, kernels.measured_row, kernels.contact_states,
-                kernels.first_order_step, kernels.joint_vectors, kernels.odometry_values,
-                kernels.wrench_states)
-
-    def misses() -> int:
-        return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
-
-    before = misses()
+    before = cache_misses((kernels.criteria_rows,))
     batch = MeasuredBatch(1, 1, 1)
-    placements, wrenches = np.zeros((2, 1, 4, 4)), np.zeros((1, 6))
-    flag = np.zeros(1, dtype=np.bool_)
-    kernels.contact_states(placements, wrenches, flag, np.zeros(1), np.zeros(1), flag, flag,
-                           np.zeros(1), flag)
-    kernels.measured_row(0, 0, 0, np.zeros(1), flag, np.zeros(1, dtype=np.int8), np.zeros(3),
-                         np.zeros(6), np.zeros(6), 1.0, True, True, placements, wrenches, flag,
-                         flag, np.zeros((1, 2, 1)), np.ones(1, dtype=np.int64), flag,
-                         batch.stamp_ns, batch.q, batch.flags, batch.active,
-                         batch.wrench_state, batch.com, batch.com_velocity, batch.hg,
-                         batch.dhg, batch.fri_wrench, batch.force, batch.torque, batch.origin,
-                         batch.contact_total, batch.plane_point, batch.plane_normal,
-                         batch.sole_xy, batch.sole_count, batch.single_sole)
-    kernels.first_order_step(np.zeros(3), 1e-3, 1e-2, np.zeros(3), np.zeros(3), True)
-    index = np.zeros(1, dtype=np.intp)
-    read_only = np.zeros(1)  # as decoded from a bag's buffer
-    read_only.flags.writeable = False
-    for positions in (np.zeros(1), read_only):
-        for velocities in (np.zeros(1), read_only):
-            kernels.joint_vectors(positions, velocities, index, index, index,
-                                  np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
-    kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
-                            np.zeros(3), 1.0, np.empty(13))
-    kernels.wrench_states(np.zeros((1, 6)), np.ones(1, dtype=np.bool_), 1.0, 1.0,
-                          np.zeros(1, dtype=np.int8))
     batch.failed(0)  # the row over
     compute_criteria(batch, mass=1.0, gravity=9.81, ground_height=0.0,
                      support=np.ones(1, dtype=bool), friction_coefficients=np.ones(1))
-    return bool(misses() > before)
+    return cache_misses((kernels.criteria_rows,)) > before

@@ -15,7 +15,7 @@ import pinocchio as pin
 
 from . import kernels
 from .base_state import OdometryBase, StanceFootBase, fixed_frame_motion
-from .criteria import Criteria, MeasuredBatch, compute_criteria, warm_up
+from .criteria import Criteria, MeasuredBatch, cache_misses, compute_criteria, warm_up
 from .errors import ConfigError, InputError, InputMismatchError, ModelError
 from .filters import Differentiator, MatchedLowPass
 from .flags import (
@@ -193,27 +193,51 @@ class StabilityMonitor:
     def _warm_up(self) -> bool:
         """Load (or compile) the kernels of :meth:`measure`, with the types it calls them.
 
-        The staged path runs on no row; the filters' steps as the stance foot calls them;
-        the quaternions of the output bag's ``/tf`` (the files' process loads them).
+        The staged path runs on no row; the per-sample kernels (the stance foot's path,
+        :meth:`fill_row`) and the filters' steps are called on plain arrays, the joints'
+        with read-only ones too (as decoded from a bag's buffer); and the quaternions of
+        the output bag's ``/tf`` (the files' process loads them).
 
         Returns:
             Whether a kernel had to be compiled.
         """
-        compiled = (kernels.base_rows, kernels.contact_rows, kernels.differentiate_step,
-                    kernels.low_pass_step, kernels.joint_angles,
-                    kernels.quaternions_of_rotations)
-
-        def misses() -> int:
-            return sum(sum(kernel.stats.cache_misses.values()) for kernel in compiled)
-
-        before = misses()
+        compiled = (kernels.base_rows, kernels.contact_rows, kernels.measured_row,
+                    kernels.contact_states, kernels.joint_vectors, kernels.odometry_values,
+                    kernels.wrench_states, kernels.differentiate_step, kernels.low_pass_step,
+                    kernels.joint_angles, kernels.quaternions_of_rotations)
+        before = cache_misses(compiled)
         staged = _Staged(1, len(self.contacts), self.model.nq, self.model.nv)
         self._measure_staged(staged, self.new_batch(1), 0)
+        batch = MeasuredBatch(1, 1, 1)
+        placements, wrenches = np.zeros((2, 1, 4, 4)), np.zeros((1, 6))
+        flag = np.zeros(1, dtype=np.bool_)
+        kernels.contact_states(placements, wrenches, flag, np.zeros(1), np.zeros(1), flag, flag,
+                               np.zeros(1), flag)
+        kernels.measured_row(0, 0, 0, np.zeros(1), flag, np.zeros(1, dtype=np.int8),
+                             np.zeros(3), np.zeros(6), np.zeros(6), 1.0, True, True,
+                             placements, wrenches, flag, flag, np.zeros((1, 2, 1)),
+                             np.ones(1, dtype=np.int64), flag, batch.stamp_ns, batch.q,
+                             batch.flags, batch.active, batch.wrench_state, batch.com,
+                             batch.com_velocity, batch.hg, batch.dhg, batch.fri_wrench,
+                             batch.force, batch.torque, batch.origin, batch.contact_total,
+                             batch.plane_point, batch.plane_normal, batch.sole_xy,
+                             batch.sole_count, batch.single_sole)
+        index = np.zeros(1, dtype=np.intp)
+        read_only = np.zeros(1)  # as decoded from a bag's buffer
+        read_only.flags.writeable = False
+        for positions in (np.zeros(1), read_only):
+            for velocities in (np.zeros(1), read_only):
+                kernels.joint_vectors(positions, velocities, index, index, index,
+                                      np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
+        kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                                np.zeros(3), 1.0, np.empty(13))
+        kernels.wrench_states(np.zeros((1, 6)), np.ones(1, dtype=np.bool_), 1.0, 1.0,
+                              np.zeros(1, dtype=np.int8))
         Differentiator(1.0).update(np.zeros(1), 1e-3)
         MatchedLowPass(1.0).update(np.zeros(1), 1e-3)
         self.robot.joint_positions_of(self._neutral)
         kernels.quaternions_of_rotations(np.zeros((1, 3, 3)), np.empty((1, 4)))  # for /tf
-        return misses() > before
+        return cache_misses(compiled) > before
 
     def new_batch(self, capacity: int) -> MeasuredBatch:
         """An empty batch sized for this robot."""
