@@ -21,6 +21,11 @@ _NO_VALUES = np.zeros(0)  # the velocities of a message without any
 #: Joint types whose configuration is one angle stored as (cos, sin) in Pinocchio.
 _UNBOUNDED = ('JointModelRUBX', 'JointModelRUBY', 'JointModelRUBZ', 'JointModelRUBP')
 
+#: Distinct joint name lists whose mapping (and missing joints) are remembered.
+MAX_NAME_LISTS = 64
+
+_NONE: frozenset[str] = frozenset()
+
 
 @dataclass(frozen=True)
 class JointMap:
@@ -107,7 +112,9 @@ class RobotModel:
         self.idx_q = np.array([j.idx_q for j in joints], dtype=np.intp)
         self.idx_v = np.array([j.idx_v for j in joints], dtype=np.intp)
         self.unbounded = np.array([j.shortname() in _UNBOUNDED for j in joints], dtype=bool)
+        self._joint_set = frozenset(self.joint_names)
         self._maps: dict[tuple[str, ...], JointMap] = {}
+        self._missing: dict[tuple[str, ...], frozenset[str]] = {}
 
     @property
     def nq(self) -> int:
@@ -168,18 +175,30 @@ class RobotModel:
         cached = self._maps.get(names)
         if cached is not None:
             return cached
-        position = {name: i for i, name in enumerate(names)}
-        missing = [n for n in self.joint_names if n not in position]
-        if missing:
+        absent = self.missing_joints(names)
+        if absent:
+            missing = [n for n in self.joint_names if n in absent]
             shown = ', '.join(missing[:6]) + (', ...' if len(missing) > 6 else '')
             raise InputMismatchError(f'joint_states lacks {len(missing)} model joint(s): {shown}')
+        position = {name: i for i, name in enumerate(names)}
         mapping = JointMap(
             message_index=np.array([position[n] for n in self.joint_names], dtype=np.intp),
             idx_q=self.idx_q, idx_v=self.idx_v, unbounded=self.unbounded)
-        if len(self._maps) > 64:
+        if len(self._maps) >= MAX_NAME_LISTS:
             self._maps.clear()
         self._maps[names] = mapping
         return mapping
+
+    def missing_joints(self, names: tuple[str, ...]) -> frozenset[str]:
+        """The model joints that ``names`` lacks (cached per distinct list)."""
+        missing = self._missing.get(names)
+        if missing is None:
+            missing = _NONE if self._joint_set.issubset(names) else \
+                self._joint_set.difference(names)
+            if len(self._missing) >= MAX_NAME_LISTS:
+                self._missing.clear()
+            self._missing[names] = missing
+        return missing
 
     def joint_vectors(self, mapping: JointMap, positions: np.ndarray,
                       velocities: np.ndarray | None, q: np.ndarray,

@@ -54,9 +54,6 @@ MAX_WAITING = 256
 #: Other joint_states publishers (distinct joint sets) kept at most.
 MAX_GROUPS = 16
 
-#: Distinct joint name lists whose missing model joints are remembered.
-MAX_NAME_LISTS = 64
-
 #: Called as ``report(category, detail, level)`` for a dropped message or skipped sample.
 Reporter = Callable[[str, str, int], None]
 
@@ -114,8 +111,7 @@ class InputSession:
         self._uses_odometry = params.base.source == 'odometry'
         self._joints = Stream(self._joint_timeout_ns)  # the samples' own stamps
         self._groups: dict[frozenset[str], Stream] = {}  # other joint_states publishers
-        self._model_joints = frozenset(monitor.robot.joint_names)
-        self._missing: dict[tuple[str, ...], frozenset[str]] = {}  # per distinct name list
+        self._missing_joints = monitor.robot.missing_joints  # cached per distinct name list
         self._key_joints = monitor.key_joints
         self._pending: deque[_Pending] = deque()
         self.measured = 0  # samples measured into rows
@@ -154,13 +150,7 @@ class InputSession:
         """A joint-state message: a sample, or joints of another publisher."""
         self.poll(now_ns - self._grace_ns)
         names = joints.names
-        missing = self._missing.get(names)
-        if missing is None:
-            missing = _NONE if self._model_joints.issubset(names) else \
-                self._model_joints.difference(names)
-            if len(self._missing) >= MAX_NAME_LISTS:
-                self._missing.clear()
-            self._missing[names] = missing
+        missing = self._missing_joints(names)
         if (missing and names and len(joints.position) == len(names)
                 and self._key_joints.isdisjoint(names)):
             # Another publisher's joints (a hand driver): kept for the samples.
