@@ -227,18 +227,17 @@ class RobotTf:
         if self._layout is None:
             self._layout = _TfLayout(self)
         layout = self._layout
-        frames = layout.frames
-        count = len(frames)
-        rotations = np.empty((n, count, 3, 3))
-        translations = np.empty((n, count, 3))
+        # Pinocchio places the joints; a link's frame is its joint's placement times the
+        # frame's fixed placement on that joint, for every row at once (one Python step
+        # a joint a row, not two a frame).
         model, data = self.model, self.data
+        joints = np.empty((n, model.njoints, 4, 4))
         for k in range(n):
-            pin.framesForwardKinematics(model, data, qs[k])
-            placements = data.oMf
-            for j, frame in enumerate(frames):
-                placement = placements[frame]
-                rotations[k, j] = placement.rotation
-                translations[k, j] = placement.translation
+            pin.forwardKinematics(model, data, qs[k])
+            joints[k] = [placement.np for placement in data.oMi]
+        placements = np.matmul(joints[:, layout.joints], layout.on_joint)
+        rotations = placements[..., :3, :3]
+        translations = placements[..., :3, 3]
         # The root from the world, every other link from its parent: parent^-1 * child.
         parent_r = rotations[:, layout.parents]
         parent_t = translations[:, layout.parents]
@@ -256,9 +255,12 @@ class RobotTf:
         stamp = np.empty((n, 2), dtype='<u4')
         stamp[:, 0] = sec.astype('<i4').view('<u4')
         stamp[:, 1] = nanosec
-        out[:, layout.stamp_bytes] = np.repeat(stamp.view(np.uint8), len(layout.children),
-                                               axis=0).reshape(n, -1)
-        out[:, layout.value_bytes] = values.astype('<f8').view(np.uint8).reshape(n, -1)
+        stamp_bytes = stamp.view(np.uint8)
+        value_bytes = values.astype('<f8').view(np.uint8)  # (n, transforms, 56)
+        for j, (stamp_at, value_at) in enumerate(zip(layout.stamp_at, layout.value_at,
+                                                     strict=True)):
+            out[:, stamp_at:stamp_at + 8] = stamp_bytes
+            out[:, value_at:value_at + 56] = value_bytes[:, j].reshape(n, 56)
         buffer = out.tobytes()
         size = out.shape[1]
         return [buffer[k:k + size] for k in range(0, len(buffer), size)]
@@ -289,10 +291,12 @@ class _TfLayout:
     Attributes:
         template: The message serialized with zero stamps and identity transforms.
         frames: The body frames whose placements the transforms need.
+        joints: The joint each of them is on.
+        on_joint: Their placements on it (homogeneous, (frames, 4, 4)).
         parents: Per transform, the index in ``frames`` of its parent (the root's: itself).
         children: Per transform, the index in ``frames`` of its child.
-        stamp_bytes: Byte positions of every transform's (sec, nanosec).
-        value_bytes: Byte positions of every transform's translation and rotation (7 f64).
+        stamp_at: Where every transform's (sec, nanosec) starts.
+        value_at: Where every transform's translation and rotation (7 f64) start.
     """
 
     def __init__(self, tf: RobotTf) -> None:
@@ -302,6 +306,8 @@ class _TfLayout:
         where = {f: k for k, f in enumerate(self.frames)}
         self.parents = np.array([where[p] for p, _ in pairs])
         self.children = np.array([where[c] for _, c in pairs])
+        self.joints = np.array([names[f].parentJoint for f in self.frames])
+        self.on_joint = np.array([names[f].placement.np for f in self.frames])
         t = _types()
         identity = pin.SE3.Identity()
         transforms = [tf._transform(0, tf.world_frame, str(names[tf.root].name), identity)]
@@ -324,8 +330,8 @@ class _TfLayout:
             pos += 56
         if pos != len(self.template):
             raise ValueError('TFMessage layout does not match its serialization')
-        self.stamp_bytes = (np.array(stamps)[:, None] + np.arange(8)).ravel()
-        self.value_bytes = (np.array(values)[:, None] + np.arange(56)).ravel()
+        self.stamp_at = stamps
+        self.value_at = values
 
 
 def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
