@@ -7,10 +7,13 @@ its CSV rows and output-bag messages at once, finds the events in it
 the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.close`.
 
 :class:`FilesProcess` does the same in a child process, so that on a machine with two
-cores the files are written while the next batches are measured: the criteria of each
-batch go through a pipe (pickled, about 1.2 kB a row; :class:`.child.Child`), sent by a
-thread so that the analysis does not wait for the child, and the child sends back what
-:meth:`~AnalysisFiles.close` returns or the error that stopped it.
+cores the files are written while the next batches are measured: each batch goes through
+a pipe (pickled; :class:`.child.Child`), sent by a thread so that the analysis does not
+wait for the child, and the child sends back what :meth:`~AnalysisFiles.close` returns or
+the error that stopped it. With :attr:`FilesSpec.finish_rows` the batches come as the
+session measured them (:class:`~.core.monitor.DetachedRows`, about 2 kB a row) and the
+child's own monitor computes them (the staged rows, then the criteria): that work moves
+to the second core, which writing the files alone left half idle.
 """
 
 from __future__ import annotations
@@ -22,22 +25,27 @@ import os
 import queue
 import signal
 import threading
+from collections import Counter
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .child import Child
 from .core.criteria import Criteria
+from .core.diagnostics import summarize
 from .core.errors import StabilityMonitorError, describe
 from .core.events import Event, EventDetector
 from .core.params import Params
 from .figure import FigureData
 from .io.table import CsvWriter, csv_columns, table_rows, write_events
 from .quantities import POINTS
+
+if TYPE_CHECKING:  # the monitor (Pinocchio) only where rows are finished
+    from .core.monitor import DetachedRows, StabilityMonitor
 
 __all__ = ['AnalysisFiles', 'FilesError', 'FilesProcess', 'FilesSpec', 'FilesSummary',
            'open_files', 'use_process']
@@ -55,6 +63,7 @@ class FilesSummary:
         plot: Path of ``stability.png``, or None.
         events: The events, in :meth:`.Event.order`.
         events_csv: Path of ``events.csv`` (None until written).
+        problems: How many rows each diagnostic flags (:func:`.diagnostics.summarize`).
     """
 
     rows: int = 0
@@ -65,6 +74,7 @@ class FilesSummary:
     plot: Path | None = None
     events: list[Event] = field(default_factory=list)
     events_csv: Path | None = None
+    problems: Counter[str] = field(default_factory=Counter)
 
 
 @dataclass(frozen=True)
@@ -80,6 +90,8 @@ class FilesSpec:
         write_bag: Write ``stability.mcap``.
         write_plot: Write ``stability.png``.
         title: The figure's title.
+        finish_rows: The batches come detached (:meth:`.StabilityMonitor.detach`): a
+            monitor made here from ``urdf`` and ``params`` computes them.
     """
 
     out_dir: Path
@@ -90,6 +102,7 @@ class FilesSpec:
     write_bag: bool = True
     write_plot: bool = True
     title: str = ''
+    finish_rows: bool = False
 
     @property
     def contacts(self) -> tuple[str, ...]:
@@ -111,6 +124,9 @@ def _writing() -> Iterator[None]:
 
 class AnalysisFiles:
     """Write an analysis's files as its batches come (in this process).
+
+    ``robot``: the analysis's model, for the output bag's ``/tf`` (None: one is made from
+    the spec's URDF). A monitor that finishes detached rows has its own model.
 
     Raises:
         FilesError: a file cannot be written.
@@ -136,22 +152,42 @@ class AnalysisFiles:
         self._margin_columns = [self.columns.index(f'{p.csv}_margin') - 2 for p in POINTS]
         self.writer = None
         self.output = None
+        own = robot is None
+        if spec.write_bag or spec.finish_rows:
+            from .core import RobotModel
+
+            if own:
+                with contextlib.redirect_stderr(io.StringIO()):  # its warnings were shown
+                    robot = RobotModel(spec.urdf)
         if spec.write_bag:
             from .io.output_bag import OutputBag
             from .io.writer import McapWriter
 
-            if robot is None:
-                from .core import RobotModel
-
-                with contextlib.redirect_stderr(io.StringIO()):  # its warnings were shown
-                    robot = RobotModel(spec.urdf)
             self.writer = McapWriter(spec.out_dir / 'stability.mcap')
             self.writer.__enter__()
             self.output = OutputBag(self.writer, robot, spec.params)
             self.summary.bag = self.writer.path
+        self.monitor: StabilityMonitor | None = None
+        if spec.finish_rows:
+            from .core import StabilityMonitor
 
-    def add(self, criteria: Criteria, log_times: list[int]) -> None:
-        """A batch of rows and the log time of each row's joint state."""
+            if not own:  # the monitor adds its sole frames to its model
+                with contextlib.redirect_stderr(io.StringIO()):
+                    robot = RobotModel(spec.urdf)
+            # After the output bag, as in the analysis's process (its frames then).
+            self.monitor = StabilityMonitor(robot, spec.params)
+
+    def add(self, rows: Criteria | DetachedRows, log_times: list[int]) -> None:
+        """A batch of rows and the log time of each row's joint state.
+
+        ``rows``: their criteria, or with :attr:`FilesSpec.finish_rows` the rows as
+        detached.
+        """
+        if isinstance(rows, Criteria):
+            criteria = rows
+        else:
+            assert self.monitor is not None, 'detached rows need FilesSpec.finish_rows'
+            criteria = self.monitor.finish_detached(rows)
         with _writing():
             self._add(criteria, log_times)
 
@@ -159,6 +195,7 @@ class AnalysisFiles:
         n = len(criteria)
         if not n:
             return
+        self.summary.problems.update(summarize(criteria, self.spec.contacts))
         self.summary.events.extend(self.detector.add(criteria))
         rows, active = table_rows(criteria, self.spec.contacts)
         stamps = criteria.stamp_ns.tolist()
@@ -288,9 +325,9 @@ class FilesProcess:
             if isinstance(message, tuple) and message[0] in ('close', 'abort'):
                 return
 
-    def add(self, criteria: Criteria, log_times: list[int]) -> None:
+    def add(self, rows: Criteria | DetachedRows, log_times: list[int]) -> None:
         """Hand a batch to the child (waits while QUEUED_BATCHES wait to be sent)."""
-        self._queue.put(('add', criteria, log_times))
+        self._queue.put(('add', rows, log_times))
 
     def close(self) -> FilesSummary:
         """Finish the files in the child; its summary."""
@@ -359,4 +396,5 @@ def open_files(spec: FilesSpec, *, process: bool, robot: Any = None, fallback: b
             if not fallback:
                 raise FilesError(f'cannot start the process writing the files ({err}); '
                                  'files_process=False writes them in this one') from err
+            spec = replace(spec, finish_rows=False)  # this process finishes its rows
     return AnalysisFiles(spec, robot)

@@ -2,7 +2,9 @@
 
 The live node's :class:`~stability_monitor.core.InputSession` and
 :class:`~stability_monitor.core.StabilityMonitor`, fed in log order with the log times as
-arrival times.
+arrival times. With a files process (a long bag, two cores), this process reads, pairs
+and measures the samples, and hands each batch over detached: the files process's monitor
+computes it (:meth:`~stability_monitor.core.StabilityMonitor.detach`) and writes it.
 """
 
 from __future__ import annotations
@@ -12,16 +14,15 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from .analysis_files import FilesSpec, open_files, use_process
+from .analysis_files import FilesProcess, FilesSpec, open_files, use_process
 from .core import (
     InputSession,
     Params,
     RobotModel,
     StabilityMonitor,
 )
-from .core.criteria import Criteria
-from .core.diagnostics import summarize
 from .core.errors import ConfigError
 from .core.events import Event
 from .io.bag import InputBag
@@ -38,7 +39,8 @@ class AnalysisSummary:
     Attributes:
         samples: Joint-state samples read (= CSV rows).
         failed: Samples that could not be processed (rows with empty fields).
-        problems: Count of each reason a sample failed or was degraded.
+        problems: Count of each reason a sample failed or was degraded (most first;
+            equal counts in the reasons' order).
         table: The whole result table, with ``keep_table`` (else None: the rows are in
             ``stability.csv`` only).
         csv: Path of ``stability.csv``.
@@ -124,25 +126,29 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
     with InputBag(bag_path, params) as bag:
         robot = load_robot(params, urdf, bag)
         total = bag.count(params.joint_states_topic)
-        # The files' process first: it starts while the monitor loads its kernels.
+        process = use_process(files_process, total)
+        # The files' process first: it starts while the monitor loads its kernels. It
+        # computes the rows too, unless the table is kept here.
         spec = FilesSpec(out_dir, params, robot.urdf, total, robot.mass * params.gravity,
-                         write_bag=write_bag, write_plot=write_plot, title=bag_path.name)
-        files = open_files(spec, process=use_process(files_process, total), robot=robot,
+                         write_bag=write_bag, write_plot=write_plot, title=bag_path.name,
+                         finish_rows=process and not keep_table)
+        files = open_files(spec, process=process, robot=robot,
                            fallback=files_process is None)
+        detach = spec.finish_rows and isinstance(files, FilesProcess)
         try:
-            monitor = StabilityMonitor(robot, params)
+            monitor = StabilityMonitor(robot, params, load_criteria=not detach)
             contacts = monitor.contact_names
             assert contacts == spec.contacts  # the files' columns
             table = ResultTable(contacts, capacity=total) if keep_table else None
             done = 0
 
-            def sink(criteria: Criteria, log_times: list[int]) -> None:
+            def sink(rows: Any, log_times: list[int]) -> None:
+                """The criteria of a batch (detached rows with ``detach``), to the files."""
                 nonlocal done
                 if table is not None:
-                    table.add(criteria, contacts)
-                problems.update(summarize(criteria, contacts))
-                files.add(criteria, log_times)
-                done += len(criteria)
+                    table.add(rows, contacts)
+                files.add(rows, log_times)
+                done += len(rows)
                 if progress is not None:
                     progress(done, total)
 
@@ -152,7 +158,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             # The node's session on the log-time axis: what the node would have done had it
             # received the messages when they were recorded.
             session = InputSession(monitor, sink, report=report, capacity=batch_size,
-                                   keep_failed_rows=True)
+                                   keep_failed_rows=True,
+                                   finish=monitor.detach if detach else None)
             for event in bag.events():
                 if not event.feed(session):
                     problems[event.error] += 1
@@ -164,6 +171,9 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         damage = bag.damage
     written = files.close()
     assert written.events_csv is not None
+    problems.update(written.problems)  # what the rows say, counted where they were computed
+    # One order, wherever the rows were computed: most first, then by reason.
+    problems = Counter(dict(sorted(problems.items(), key=lambda item: (-item[1], item[0]))))
     return AnalysisSummary(samples=written.rows, failed=failed, problems=problems, table=table,
                            csv=out_dir / 'stability.csv', events=written.events,
                            events_csv=written.events_csv, bag=written.bag, plot=written.plot,

@@ -146,7 +146,8 @@ def test_results_do_not_depend_on_the_batch_size(standing_bag: Path, tmp_path: P
 def test_the_files_do_not_depend_on_the_process_that_writes_them(standing_bag: Path,
                                                                  tmp_path: Path) -> None:
     """Written in a child process while the analysis goes on, or in this one: the same
-    bytes in every file, the same summary."""
+    bytes in every file, the same summary. (The child also measures the rows: this
+    process hands them over as staged.)"""
     params = load_params(PARAMS)
     here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
                    batch_size=64)
@@ -157,6 +158,9 @@ def test_the_files_do_not_depend_on_the_process_that_writes_them(standing_bag: P
             (tmp_path / 'child' / name).read_bytes(), name
     assert (here.samples, here.first_ns, here.last_ns, here.min_margins) == \
         (child.samples, child.first_ns, child.last_ns, child.min_margins)
+    assert list(here.problems.items()) == list(child.problems.items())  # in one order
+    assert here.problems  # the filters' start at least
+    assert here.events == child.events
     assert here.first_ns == 10_000_000_000
     assert here.last_ns == 10_000_000_000 + (SAMPLES - 1) * 1_000_000
     assert here.table is None  # not kept unless asked

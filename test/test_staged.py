@@ -7,12 +7,14 @@ time) and of thousands (``analyze``) give the same bits. The example bag is made
 the way real stacks are (slow odometry, a wrench missing, one holding NaN, a corrupt
 joint state, a gap in the joint states, a bag loop that jumps back in time, a parameter
 changed mid-stream), and each of these is checked to happen, so the test cannot pass on
-a clean stream by accident.
+a clean stream by accident. The rows must not depend on the monitor that computes them
+either: ``analyze`` measures in one process and finishes in another (``detach``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -69,15 +71,26 @@ def messy() -> list[InputEvent]:
     return _messy_events()
 
 
-def _run(events: list[InputEvent], capacity: int, change_at: int,
-         source: str = 'odometry') -> dict[str, np.ndarray]:
-    """Every field of every row, in order, with a runtime parameter changed mid-stream."""
+def _run(events: list[InputEvent], capacity: int, change_at: int | None,
+         source: str = 'odometry', detached: bool = False) -> dict[str, np.ndarray]:
+    """Every field of every row, in order, with a runtime parameter changed mid-stream.
+
+    ``detached``: each batch detached, pickled (as to the files' process) and finished by
+    a second monitor.
+    """
     params = load_params(PARAMS)
     params = dataclasses.replace(params, base=dataclasses.replace(params.base, source=source))
-    monitor = StabilityMonitor(RobotModel(URDF), params)
+    monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=not detached)
     parts: list[Criteria] = []
-    session = InputSession(monitor, lambda criteria, arrivals: parts.append(criteria),
-                           capacity=capacity, keep_failed_rows=True)
+    if detached:
+        finishing = StabilityMonitor(RobotModel(URDF), params)
+        session = InputSession(
+            monitor, lambda rows, arrivals: parts.append(
+                finishing.finish_detached(pickle.loads(pickle.dumps(rows)))),
+            capacity=capacity, keep_failed_rows=True, finish=monitor.detach)
+    else:
+        session = InputSession(monitor, lambda criteria, arrivals: parts.append(criteria),
+                               capacity=capacity, keep_failed_rows=True)
     for k, event in enumerate(events):
         if k == change_at:
             session.set_params(dataclasses.replace(params, contact_release_ratio=0.3))
@@ -127,6 +140,35 @@ def test_rows_do_not_depend_on_the_batches(messy: list[InputEvent], source: str)
         assert many.keys() == one.keys()
         for name, values in one.items():
             assert values.tobytes() == many[name].tobytes(), (capacity, name)
+
+
+@pytest.mark.parametrize('source', ['odometry', 'stance_foot'])
+def test_rows_do_not_depend_on_the_monitor_that_finishes_them(messy: list[InputEvent],
+                                                              source: str) -> None:
+    """Detached batches finished by another monitor: the rows of one monitor, bit for bit
+    (its filters, base and contact states carried on by the finishing one)."""
+    here = _run(messy, 64, None, source)
+    assert ((here['flags'] & TIME_JUMP) != 0).sum() == 1
+    for capacity in (7, 64):
+        there = _run(messy, capacity, None, source, detached=True)
+        assert there.keys() == here.keys()
+        for name, values in here.items():
+            assert values.tobytes() == there[name].tobytes(), (capacity, name)
+
+
+def test_a_monitor_that_detaches_cannot_reset(messy: list[InputEvent]) -> None:
+    """The monitor finishing the batches would not know: refused, not silently wrong."""
+    params = load_params(PARAMS)
+    monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=False)
+    session = InputSession(monitor, lambda rows, arrivals: None, capacity=16,
+                           finish=monitor.detach)
+    for event in messy[:400]:
+        event.feed(session)
+    session.flush()
+    with pytest.raises(RuntimeError, match='detaches its batches'):
+        session.reset()
+    with pytest.raises(RuntimeError, match='detaches its batches'):
+        session.set_params(dataclasses.replace(params, acceleration_cutoff=10.0))
 
 
 def test_a_reset_or_new_parameters_apply_from_the_next_sample(messy: list[InputEvent]) -> None:

@@ -64,6 +64,16 @@ class MeasuredBatch:
         """Empty the batch (rows are overwritten as they are filled)."""
         self.size = 0
 
+    def head(self) -> MeasuredBatch:
+        """A copy of the rows filled so far, as a batch of that capacity (full)."""
+        size = self.size
+        copy = object.__new__(MeasuredBatch)
+        for name, value in vars(self).items():  # every array holds one entry a row
+            setattr(copy, name, value[:size].copy() if isinstance(value, np.ndarray)
+                    else value)
+        copy.capacity = size
+        return copy
+
     def failed(self, stamp_ns: int) -> None:
         """Append a row for an instant that could not be measured."""
         i = self.size

@@ -37,7 +37,7 @@ MAX_TORQUE = 1e5  # [N m]
 #: message and is skipped; further back, time jumped (a bag loop, a clock reset) [ns].
 MAX_REORDER_NS = 10_000_000
 
-__all__ = ['StabilityMonitor']
+__all__ = ['DetachedRows', 'StabilityMonitor']
 
 
 @dataclass
@@ -85,6 +85,29 @@ class _Staged:
         self.stance = np.zeros(n, dtype=np.int64)
 
 
+#: What :meth:`StabilityMonitor.measure` writes into a staged row: all that
+#: :meth:`StabilityMonitor.complete` needs of it (the rest it computes).
+_STAGED_INPUTS = ('rows', 'stamps', 'restarts', 'dts', 'flags', 'use_message', 'q', 'v',
+                  'odometry_stamps', 'odometry', 'wrenches', 'has_wrench', 'wrench_frames')
+
+
+@dataclass
+class DetachedRows:
+    """A batch's rows as :meth:`StabilityMonitor.measure` left them, to finish elsewhere.
+
+    Picklable copies: ``batch``, the rows (the staged ones hold only their stamp yet), and
+    ``staged``, the staged rows' inputs (empty with the stance-foot base, whose rows are
+    measured in full). Made by :meth:`StabilityMonitor.detach`,
+    finished by :meth:`StabilityMonitor.finish_detached`.
+    """
+
+    batch: MeasuredBatch
+    staged: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return self.batch.size
+
+
 class StabilityMonitor:
     """Compute every stability criterion of SPEC.md for a stream of aligned samples.
 
@@ -101,16 +124,26 @@ class StabilityMonitor:
     thousands) run this same path. The stance-foot base is measured sample by sample:
     the base of a sample needs its contact states.
 
+    A batch may also be finished by another monitor (of the same robot and parameters):
+    :meth:`detach`, instead of :meth:`finish`, hands the rows over as :meth:`measure` left
+    them; that monitor's :meth:`finish_detached`, given every detached batch in order,
+    measures the staged rows and computes the criteria: the rows this one would have.
+    ``analyze`` so reads and pairs the samples in one process and measures them in
+    another.
+
     Args:
         model: The robot model.
         params: Validated parameters; every frame they name is checked against the URDF.
+        load_criteria: Load the criteria kernel now (without: at the first :meth:`finish`,
+            for a monitor that only detaches its batches).
 
     Raises:
         ConfigError: a frame named in the parameters is not in the URDF, or the base frame
             is not rigidly attached to the root link.
     """
 
-    def __init__(self, model: RobotModel, params: Params) -> None:
+    def __init__(self, model: RobotModel, params: Params, *,
+                 load_criteria: bool = True) -> None:
         self.robot = model
         self.params = params
         self.model = model.model
@@ -186,8 +219,9 @@ class StabilityMonitor:
         self._neutral = self.robot.neutral()
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
+        self._detaching = False  # detach() was called: another monitor has the state
         # The compiled kernels now, not when the first sample arrives.
-        self.compiled_kernel = warm_up()
+        self.compiled_kernel = warm_up() if load_criteria else False
         self.compiled_kernel |= self._warm_up()
 
     def _warm_up(self) -> bool:
@@ -251,6 +285,7 @@ class StabilityMonitor:
         ``runtime`` in :data:`.params.PARAMETERS`; filter and contact states are kept.
         Rows staged before are measured first, with the former values.
         """
+        self._check_not_detaching('set_params')
         self._complete_staged()
         self.params = params
         for contact, contact_params in zip(self.contacts, params.contacts, strict=True):
@@ -277,6 +312,7 @@ class StabilityMonitor:
 
         Rows staged before are measured first, with the history they were staged with.
         """
+        self._check_not_detaching('reset')
         self._complete_staged()
         self._reset_state()
 
@@ -330,6 +366,44 @@ class StabilityMonitor:
         return compute_criteria(batch, mass=self.mass, gravity=self.gravity,
                                 ground_height=self.ground_height, support=self.support,
                                 friction_coefficients=self.friction_coefficients)
+
+    def detach(self, batch: MeasuredBatch) -> DetachedRows:
+        """The rows of ``batch`` so far, for another monitor's :meth:`finish_detached`.
+
+        In place of :meth:`finish`: the staged rows are handed over, not measured (this
+        monitor's filters, base and contact states stay as they were: the other monitor
+        carries them on). ``batch`` may be cleared and reused at once.
+        """
+        self._detaching = True
+        staged = self._staged
+        inputs: dict[str, np.ndarray] = {}
+        if staged is not None and staged.batch is batch and staged.size:
+            n = staged.size
+            inputs = {name: getattr(staged, name)[:n].copy() for name in _STAGED_INPUTS}
+            staged.size = 0
+        return DetachedRows(batch.head(), inputs)
+
+    def _check_not_detaching(self, what: str) -> None:
+        if self._detaching:
+            raise RuntimeError(f'{what} on a monitor that detaches its batches: the monitor '
+                               'that finishes them would not know; measure and finish in '
+                               'one monitor to reset or change parameters')
+
+    def finish_detached(self, rows: DetachedRows) -> Criteria:
+        """Every criterion for rows another monitor detached (:meth:`detach`).
+
+        This monitor must be given that monitor's every detached batch, in order, and
+        not measure samples itself: its filters, base and contact states carry on from
+        batch to batch as the other's would have.
+        """
+        batch = rows.batch
+        if rows.staged:
+            staged = self._staged_for(batch)
+            n = len(rows.staged['stamps'])
+            for name, values in rows.staged.items():
+                getattr(staged, name)[:n] = values
+            staged.size = n
+        return self.finish(batch)
 
     def measure(self, sample: Sample, batch: MeasuredBatch) -> None:
         """Measure one aligned sample into the next row of ``batch``.

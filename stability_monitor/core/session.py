@@ -33,10 +33,11 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from .criteria import Criteria
+from .criteria import MeasuredBatch
 from .errors import InputError
 from .flags import ERROR, WARN
 from .monitor import StabilityMonitor
@@ -58,8 +59,9 @@ MAX_GROUPS = 16
 Reporter = Callable[[str, str, int], None]
 
 #: Called as ``sink(criteria, arrivals_ns)`` with the criteria of measured rows and the
-#: arrival (log) time of each row's joint state.
-Sink = Callable[[Criteria, list[int]], None]
+#: arrival (log) time of each row's joint state; with a session's ``finish``, what that
+#: returned instead of the criteria.
+Sink = Callable[[Any, list[int]], None]
 
 _NONE: frozenset[str] = frozenset()
 
@@ -82,6 +84,10 @@ class InputSession:
         capacity: Rows computed together at most (the results do not depend on it).
         keep_failed_rows: Give a row (every field undefined) to a joint state that cannot
             be used, as ``analyze`` does; the node only counts it.
+        finish: What makes a batch of measured rows into what the sink gets (default:
+            the monitor's :meth:`~.StabilityMonitor.finish`, the criteria; ``analyze``
+            with a files process: :meth:`~.StabilityMonitor.detach`, which that process
+            computes).
         backlog_grace: How much longer than ``sync_timeout`` a joint state may wait when
             a message arrives [s]. ``analyze`` (0): the arrival times are the log times,
             so a message arriving after the deadline came too late. The node (> 0): its
@@ -93,8 +99,10 @@ class InputSession:
 
     def __init__(self, monitor: StabilityMonitor, sink: Sink, *,
                  report: Reporter | None = None, capacity: int = 1,
-                 keep_failed_rows: bool = False, backlog_grace: float = 0.0) -> None:
+                 keep_failed_rows: bool = False, backlog_grace: float = 0.0,
+                 finish: Callable[[MeasuredBatch], Any] | None = None) -> None:
         self.monitor = monitor
+        self._finish = monitor.finish if finish is None else finish
         self._grace_ns = round(backlog_grace * 1e9)
         params = monitor.params
         self.params = params
@@ -239,11 +247,11 @@ class InputSession:
         """Compute the criteria of the measured rows and hand them to the sink."""
         batch = self.batch
         if batch.size:
-            criteria = self.monitor.finish(batch)
+            rows = self._finish(batch)
             arrivals = self._arrivals
             self._arrivals = []
             batch.clear()
-            self._sink(criteria, arrivals)
+            self._sink(rows, arrivals)
 
     def _tolerance(self) -> int:
         """Half the joint-state period (before it is known: half of 1 ms)."""
