@@ -93,6 +93,13 @@ def plot_analysis(data: FigureData, path: Path, *, title: str = '',
     """
     if data.first_ns is None:
         raise ValueError('no row to draw')
+    # Titles at the axes' top: placed automatically, matplotlib measures every axes'
+    # decorations at each draw (a sixth of it), and none lies above an axes here.
+    with plt.rc_context({'axes.titley': 1.0}):
+        _draw(data, path, title, events)
+
+
+def _draw(data: FigureData, path: Path, title: str, events: Sequence[Event]) -> None:
     lanes = len(data.contacts) + len({(e.kind, e.contact) for e in events})
     height = 12 + 0.15 * lanes
     # Fixed margins [inches]: matplotlib's constrained layout took a third of the drawing.
@@ -172,5 +179,6 @@ def plot_analysis(data: FigureData, path: Path, *, title: str = '',
     _external_and_friction(external, data)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    # zlib level 3: half the time of the default 6 for a file 5 % larger.
+    fig.savefig(path, dpi=110, pil_kwargs={'compress_level': 3})
     plt.close(fig)
