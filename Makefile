@@ -17,7 +17,7 @@ $(STAMP): setup.py
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
 	@echo 'compiling the kernels (numba, once: about 30 s)'
-	$(PY) -c 'from stability_monitor.core import RobotModel as R, StabilityMonitor as M, load_params as p; from pathlib import Path as P; M(R(P("urdf/sm_humanoid.urdf")), p(P("config/sm_humanoid.yaml")))'
+	$(PY) -c 'from stability_monitor.analysis_files import load_kernels; load_kernels()'
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import multiprocessing
-import os
 import queue
 import signal
 import threading
@@ -34,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .child import Child
+from .child import FILES, Child, may_start
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import StabilityMonitorError, describe
@@ -246,9 +244,28 @@ class AnalysisFiles:
             writer.__exit__(None, None, None)
 
 
+def load_kernels() -> None:
+    """Import what the files of an analysis need and load (or compile) the kernels.
+
+    The kernels' types do not depend on the robot: the stock humanoid's monitor loads them
+    all, and any robot's monitor is then made in milliseconds (make's warm-up compiles
+    them so once at install). The files process does this before its spec comes, while
+    the analysis starts.
+    """
+    from . import plot  # noqa: F401 - matplotlib
+    from .core import RobotModel, StabilityMonitor, load_params
+    from .io import output_bag, writer  # noqa: F401
+    from .resources import share_path
+
+    StabilityMonitor(RobotModel(share_path('urdf', 'sm_humanoid.urdf')),
+                     load_params(share_path('config', 'sm_humanoid.yaml')))
+
+
 def _serve(inbox: Connection, outbox: Connection) -> None:
     """The child process: a :class:`FilesSpec`, then :class:`AnalysisFiles` fed from ``inbox``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
+    with contextlib.suppress(Exception):  # else the spec's own monitor loads them
+        load_kernels()
     files: AnalysisFiles | None = None
     error = ''
     try:
@@ -298,8 +315,8 @@ class FilesProcess:
             error), or died.
     """
 
-    def __init__(self, spec: FilesSpec) -> None:
-        self._child = Child('stability_monitor.analysis_files', '_serve')
+    def __init__(self, spec: FilesSpec, child: Child | None = None) -> None:
+        self._child = Child(*FILES) if child is None else child
         self._failed = ''
         # A thread sends the messages, so that this process goes on measuring while the
         # child is busy: a batch (2-3 MB pickled) is far more than a pipe's worth, so a
@@ -370,28 +387,28 @@ PROCESS_MIN_ROWS = 20_000
 def use_process(requested: bool | None, rows: int) -> bool:
     """Whether to write the files of an analysis of ``rows`` rows in a child process.
 
-    None (automatic): for at least :data:`PROCESS_MIN_ROWS` rows, when the machine has two
-    cores or more and this process may start one (a daemonic process, such as a worker
-    of a pool, may not).
+    None (automatic): for at least :data:`PROCESS_MIN_ROWS` rows, when a helper process
+    would run beside this one (:func:`.child.may_start`: two cores, not a daemon).
     """
     if requested is not None:
         return requested
-    cores = (len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity')
-             else os.cpu_count() or 1)
-    return (rows >= PROCESS_MIN_ROWS and cores >= 2
-            and not multiprocessing.current_process().daemon)
+    return rows >= PROCESS_MIN_ROWS and may_start()
 
 
-def open_files(spec: FilesSpec, *, process: bool, robot: Any = None, fallback: bool = True
-               ) -> AnalysisFiles | FilesProcess:
+def open_files(spec: FilesSpec, *, process: bool, robot: Any = None, fallback: bool = True,
+               child: Child | None = None) -> AnalysisFiles | FilesProcess:
     """:class:`FilesProcess` if ``process``, else :class:`AnalysisFiles` (with ``robot``).
 
-    A child that cannot be started (no ``sys.executable``, no processes left) falls back
-    to this process with ``fallback``, else raises :class:`FilesError`.
+    ``child``: a files process started already (:func:`.child.early_files_child`), used
+    if ``process``, else stopped. A child that cannot be started (no ``sys.executable``,
+    no processes left) falls back to this process with ``fallback``, else raises
+    :class:`FilesError`.
     """
+    if child is not None and not process:
+        child.stop()
     if process:
         try:
-            return FilesProcess(spec)
+            return FilesProcess(spec, child)
         except OSError as err:
             if not fallback:
                 raise FilesError(f'cannot start the process writing the files ({err}); '

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .analysis_files import FilesProcess, FilesSpec, open_files, use_process
+from .child import Child
 from .core import (
     InputSession,
     Params,
@@ -91,7 +92,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             write_bag: bool = True, write_plot: bool = True,
             progress: Callable[[int, int], None] | None = None,
             batch_size: int = 2048, keep_table: bool = False,
-            files_process: bool | None = None) -> AnalysisSummary:
+            files_process: bool | None = None, files_child: Child | None = None
+            ) -> AnalysisSummary:
     """Analyse a bag; write ``stability.csv``, ``events.csv`` (and ``.mcap``, ``.png``).
 
     The files are written batch by batch as the analysis goes (memory does not grow with
@@ -112,6 +114,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
         files_process: Write the files in a child process (None: for a long bag, when
             two cores are available and this process may start one; see
             :func:`.analysis_files.use_process`).
+        files_child: That process, started beforehand (:func:`.child.early_files_child`,
+            as the CLI does before its imports); stopped if not used.
 
     Raises:
         StabilityMonitorError: unreadable or truncated bag, missing topic, bad parameters
@@ -120,6 +124,19 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             joint-state message still gets its row (empty where undefined) and the reason
             is counted in ``problems``.
     """
+    try:
+        return _analyze(bag_path, params, out_dir, urdf, write_bag, write_plot, progress,
+                        batch_size, keep_table, files_process, files_child)
+    except BaseException:
+        if files_child is not None and files_child.process.poll() is None:
+            files_child.stop()  # not handed over: the error came first
+        raise
+
+
+def _analyze(bag_path: Path, params: Params, out_dir: Path, urdf: str | None,
+             write_bag: bool, write_plot: bool, progress: Callable[[int, int], None] | None,
+             batch_size: int, keep_table: bool, files_process: bool | None,
+             files_child: Child | None) -> AnalysisSummary:
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     problems: Counter[str] = Counter()
@@ -133,7 +150,7 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
                          write_bag=write_bag, write_plot=write_plot, title=bag_path.name,
                          finish_rows=process and not keep_table)
         files = open_files(spec, process=process, robot=robot,
-                           fallback=files_process is None)
+                           fallback=files_process is None, child=files_child)
         detach = spec.finish_rows and isinstance(files, FilesProcess)
         try:
             monitor = StabilityMonitor(robot, params, load_criteria=not detach)

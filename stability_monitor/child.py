@@ -9,12 +9,16 @@ recursively.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import subprocess
 import sys
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
+
+#: The files' process of ``analyze``: :func:`.analysis_files._serve`.
+FILES = ('stability_monitor.analysis_files', '_serve')
 
 #: The child's program: ``module.function(inbox, outbox)`` on the two descriptors.
 _PROGRAM = ('import importlib, sys; from multiprocessing.connection import Connection; '
@@ -71,6 +75,13 @@ class Child:
         """
         return self._inbox.recv()
 
+    def stop(self) -> None:
+        """Kill the child (not needed after all) and close the pipes."""
+        self.process.kill()
+        self.process.wait()
+        self._outbox.close()
+        self._inbox.close()
+
     def close(self, timeout: float = 30.0) -> int:
         """Close the pipes and wait for the child (killed after ``timeout``); its exit code."""
         self._outbox.close()
@@ -80,3 +91,30 @@ class Child:
         except subprocess.TimeoutExpired:
             self.process.kill()
             return self.process.wait()
+
+
+def may_start() -> bool:
+    """Whether a helper process would run beside this one.
+
+    With two cores or more, when this process may start one (a daemonic process, such as
+    a worker of a pool, may not).
+    """
+    cores = (len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity')
+             else os.cpu_count() or 1)
+    return cores >= 2 and not multiprocessing.current_process().daemon
+
+
+def early_files_child() -> Child | None:
+    """``analyze``'s files process started now, before this process's own imports.
+
+    The child imports its libraries and loads its kernels (about two seconds) while this
+    process does the same, instead of after: for a command about to analyse a bag, to be
+    handed to :func:`.analyze.analyze` (which stops it if the bag is too short for one).
+    None when no helper would run (:func:`may_start`) or it cannot start.
+    """
+    if not may_start():
+        return None
+    try:
+        return Child(*FILES)
+    except OSError:
+        return None

@@ -19,6 +19,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from helpers import PARAMS, URDF, configuration, place_frame, standing_joints
 from stability_monitor.analysis_files import FilesProcess
 from stability_monitor.analyze import analyze
+from stability_monitor.child import early_files_child
 from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
 from stability_monitor.core.errors import StabilityMonitorError
@@ -167,6 +168,35 @@ def test_the_files_do_not_depend_on_the_process_that_writes_them(standing_bag: P
     with here.csv.open() as stream:
         margins = np.array([float(r['cop_margin']) for r in csv.DictReader(stream)])
     assert here.min_margins['cop'] == pytest.approx(margins.min(), rel=1e-8)
+
+
+def test_a_files_process_started_early_is_used_or_stopped(standing_bag: Path,
+                                                          tmp_path: Path) -> None:
+    """The CLI starts the files' process before its imports: analyze takes it for a long
+    bag (the same files), stops it for a short one and when it fails before needing it."""
+    params = load_params(PARAMS)
+    here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
+                   batch_size=64)
+    child = early_files_child()
+    assert child is not None  # two cores here
+    used = analyze(standing_bag, params, out_dir=tmp_path / 'used', files_process=True,
+                   batch_size=64, files_child=child)
+    assert child.process.poll() == 0  # it wrote the files and exited
+    for name in ('stability.csv', 'events.csv', 'stability.mcap'):
+        assert (tmp_path / 'here' / name).read_bytes() == \
+            (tmp_path / 'used' / name).read_bytes(), name
+    assert list(used.problems.items()) == list(here.problems.items())
+    for folder, kwargs in (('short', {}), ('missing', {'bag_path': tmp_path / 'none'})):
+        child = early_files_child()
+        assert child is not None
+        arguments = {'bag_path': standing_bag, 'params': params,
+                     'out_dir': tmp_path / folder, 'files_child': child, **kwargs}
+        if folder == 'missing':
+            with pytest.raises(StabilityMonitorError):
+                analyze(**arguments)  # type: ignore[arg-type]
+        else:  # 400 rows: written here
+            assert analyze(**arguments).samples == SAMPLES  # type: ignore[arg-type]
+        assert child.process.poll() is not None, folder  # stopped, not left running
 
 
 def test_files_that_cannot_be_written_are_an_error(standing_bag: Path, tmp_path: Path) -> None:
