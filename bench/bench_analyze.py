@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -306,17 +307,24 @@ def _print_stages(path: Path, params_file: Path, urdf: Path | None) -> None:
 
 
 def alternate(name: str, path: Path, params_file: Path, urdf: Path | None, other: Path,
-              rounds: int) -> None:
+              rounds: int, cli_only: bool = False) -> None:
     """This tree and ``other`` in turn, ``rounds`` times: the CLI and the per-sample stages
-    (the machine's drift over minutes, 20-40 % here, hits both alike)."""
+    (the machine's drift over minutes, 20-40 % here, hits both alike); with ``cli_only``
+    the CLI alone (pairs closer in time), then each tree's median and fastest."""
     print(f'\n## {name}: this tree against {other}, alternated')
     print('| tree | CLI, all outputs [s] | read + decode [µs] | pairing + measure [µs] |\n'
           '|---|---|---|---|')
+    times: dict[str, list[float]] = {}
     for _ in range(rounds):
         for label, tree in (('this tree', ROOT), (str(other), other.resolve())):
             seconds = cli(path, params_file, urdf, tree)[0]
-            read, measure = stages(path, params_file, urdf, tree)
+            times.setdefault(label, []).append(seconds)
+            read, measure = (float('nan'),) * 2 if cli_only else stages(path, params_file,
+                                                                        urdf, tree)
             print(f'| {label} | {seconds:.2f} | {read:.1f} | {measure:.1f} |', flush=True)
+    for label, values in times.items():
+        print(f'{label}: CLI median {statistics.median(values):.2f} s, '
+              f'fastest {min(values):.2f} s')
 
 
 def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
@@ -356,6 +364,8 @@ def main() -> None:
                         help='another tree of the project (git worktree or archive): it and '
                         'this one run in turn, --rounds times, instead')
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--cli-only', action='store_true',
+                        help='with --against: time the CLI alone (no per-sample stages)')
     parser.add_argument('--stages', nargs=3, metavar=('BAG', 'PARAMS', 'URDF'),
                         help=argparse.SUPPRESS)  # stages() of another tree
     args = parser.parse_args()
@@ -364,7 +374,7 @@ def main() -> None:
         _print_stages(Path(bag), Path(params_file), Path(urdf) if urdf else None)
         return
     report = run if args.against is None else (
-        lambda *bag: alternate(*bag, args.against, args.rounds))
+        lambda *bag: alternate(*bag, args.against, args.rounds, args.cli_only))
     args.cache.mkdir(parents=True, exist_ok=True)
     ours = args.cache / f'sm_humanoid_{args.seconds:.0f}s'
     if not ours.exists():

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .child import FILES, Child, may_start
+from .child import FILES, PROCESS_MIN_ROWS, Child, may_start
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import StabilityMonitorError, describe
@@ -378,10 +378,6 @@ class FilesProcess:
 
 #: Batches handed to the files' process that may wait to be sent (at most ~3 MB each).
 QUEUED_BATCHES = 4
-
-#: Rows from which the files' process pays for its start-up (about a second: imports,
-#: the URDF) [rows]; a shorter bag is written in the analysis's process.
-PROCESS_MIN_ROWS = 20_000
 
 
 def use_process(requested: bool | None, rows: int) -> bool:

@@ -41,7 +41,7 @@ class AnalysisSummary:
         samples: Joint-state samples read (= CSV rows).
         failed: Samples that could not be processed (rows with empty fields).
         problems: Count of each reason a sample failed or was degraded (most first;
-            equal counts in the reasons' order).
+            equal counts in alphabetical order).
         table: The whole result table, with ``keep_table`` (else None: the rows are in
             ``stability.csv`` only).
         csv: Path of ``stability.csv``.

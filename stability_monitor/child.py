@@ -20,6 +20,10 @@ from typing import Any
 #: The files' process of ``analyze``: :func:`.analysis_files._serve`.
 FILES = ('stability_monitor.analysis_files', '_serve')
 
+#: Rows from which ``analyze`` writes its files in that process (its start-up, about a
+#: second, pays off) [rows]; a shorter bag's are written in the analysis's process.
+PROCESS_MIN_ROWS = 20_000
+
 #: The child's program: ``module.function(inbox, outbox)`` on the two descriptors.
 _PROGRAM = ('import importlib, sys; from multiprocessing.connection import Connection; '
             'getattr(importlib.import_module(sys.argv[1]), sys.argv[2])('
@@ -104,17 +108,34 @@ def may_start() -> bool:
     return cores >= 2 and not multiprocessing.current_process().daemon
 
 
-def early_files_child() -> Child | None:
+def early_files_child(bag_dir: Path) -> Child | None:
     """``analyze``'s files process started now, before this process's own imports.
 
     The child imports its libraries and loads its kernels (about two seconds) while this
-    process does the same, instead of after: for a command about to analyse a bag, to be
-    handed to :func:`.analyze.analyze` (which stops it if the bag is too short for one).
-    None when no helper would run (:func:`may_start`) or it cannot start.
+    process does the same, instead of after: for a command about to analyse ``bag_dir``,
+    to be handed to :func:`.analyze.analyze` (which stops it if the bag turns out too
+    short for one). None when no helper would run (:func:`may_start`), when no topic of
+    the bag's ``metadata.yaml`` counts :data:`PROCESS_MIN_ROWS` messages (so neither do
+    its joint states), or when it cannot start.
     """
-    if not may_start():
+    if not may_start() or _most_messages(bag_dir) < PROCESS_MIN_ROWS:
         return None
     try:
         return Child(*FILES)
     except OSError:
         return None
+
+
+def _most_messages(bag_dir: Path) -> int:
+    """The messages of a rosbag2 bag's busiest topic, by its ``metadata.yaml``.
+
+    Unreadable: as many as :data:`PROCESS_MIN_ROWS` (a bag that may be long).
+    """
+    try:
+        import yaml
+
+        info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+        topics = info['rosbag2_bagfile_information']['topics_with_message_count']
+        return max(int(topic['message_count']) for topic in topics)
+    except Exception:  # no metadata (a recording cut short), another layout
+        return PROCESS_MIN_ROWS

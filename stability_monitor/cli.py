@@ -70,7 +70,7 @@ def _analyze(args: argparse.Namespace) -> int:
     from .child import early_files_child
 
     # Before the imports: the files' process does its own meanwhile (a second each).
-    files_child = early_files_child()
+    files_child = early_files_child(args.bag)
     from .analyze import analyze
 
     params = load_params(args.params)

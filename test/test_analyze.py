@@ -177,7 +177,7 @@ def test_a_files_process_started_early_is_used_or_stopped(standing_bag: Path,
     params = load_params(PARAMS)
     here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
                    batch_size=64)
-    child = early_files_child()
+    child = early_files_child(Path('no bag'))  # no metadata: may be long
     assert child is not None  # two cores here
     used = analyze(standing_bag, params, out_dir=tmp_path / 'used', files_process=True,
                    batch_size=64, files_child=child)
@@ -187,7 +187,7 @@ def test_a_files_process_started_early_is_used_or_stopped(standing_bag: Path,
             (tmp_path / 'used' / name).read_bytes(), name
     assert list(used.problems.items()) == list(here.problems.items())
     for folder, kwargs in (('short', {}), ('missing', {'bag_path': tmp_path / 'none'})):
-        child = early_files_child()
+        child = early_files_child(Path('no bag'))
         assert child is not None
         arguments = {'bag_path': standing_bag, 'params': params,
                      'out_dir': tmp_path / folder, 'files_child': child, **kwargs}
@@ -197,6 +197,9 @@ def test_a_files_process_started_early_is_used_or_stopped(standing_bag: Path,
         else:  # 400 rows: written here
             assert analyze(**arguments).samples == SAMPLES  # type: ignore[arg-type]
         assert child.process.poll() is not None, folder  # stopped, not left running
+    # Started only for a bag whose metadata counts enough messages (or has none).
+    assert (standing_bag / 'metadata.yaml').is_file()
+    assert early_files_child(standing_bag) is None  # 400 samples
 
 
 def test_files_that_cannot_be_written_are_an_error(standing_bag: Path, tmp_path: Path) -> None:
