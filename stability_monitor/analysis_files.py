@@ -138,7 +138,7 @@ class AnalysisFiles:
     def _open(self, spec: FilesSpec, robot: Any) -> None:
         self.spec = spec
         self.columns = csv_columns(spec.contacts)
-        self.csv = CsvWriter(spec.out_dir / 'stability.csv', self.columns)
+        self.csv = CsvWriter(spec.out_dir / 'stability.csv', self.columns, spec.contacts)
         self.figure = None
         if spec.write_plot:
             from . import plot  # noqa: F401 - matplotlib now, while the analysis starts
@@ -195,13 +195,12 @@ class AnalysisFiles:
             return
         self.summary.problems.update(summarize(criteria, self.spec.contacts))
         self.summary.events.extend(self.detector.add(criteria))
-        rows, active = table_rows(criteria, self.spec.contacts)
-        stamps = criteria.stamp_ns.tolist()
-        self.csv.write(stamps, active, rows)
+        rows = table_rows(criteria)
+        self.csv.write(criteria.stamp_ns, criteria.active, rows)
         summary = self.summary
         if summary.first_ns is None:
-            summary.first_ns = stamps[0]
-        summary.last_ns = stamps[-1]
+            summary.first_ns = int(criteria.stamp_ns[0])
+        summary.last_ns = int(criteria.stamp_ns[-1])
         summary.rows += n
         for point, index in zip(POINTS, self._margin_columns, strict=True):
             column = rows[:, index]
@@ -211,7 +210,7 @@ class AnalysisFiles:
                 known = summary.min_margins[point.name]
                 summary.min_margins[point.name] = low if known is None else min(known, low)
         if self.figure is not None:
-            self.figure.add(criteria, rows, active)
+            self.figure.add(criteria, rows)
         if self.output is not None:
             self.output.write(criteria, log_times)
 
@@ -255,10 +254,13 @@ def load_kernels() -> None:
     from . import plot  # noqa: F401 - matplotlib
     from .core import RobotModel, StabilityMonitor, load_params
     from .io import output_bag, writer  # noqa: F401
+    from .io.csv_format import RowFormatter
     from .resources import share_path
 
     StabilityMonitor(RobotModel(share_path('urdf', 'sm_humanoid.urdf')),
                      load_params(share_path('config', 'sm_humanoid.yaml')))
+    RowFormatter(('a',), 1).format(np.zeros(1, dtype=np.int64), np.ones((1, 1), dtype=bool),
+                                   np.ones((1, 1)))
 
 
 def _serve(inbox: Connection, outbox: Connection) -> None:

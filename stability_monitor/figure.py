@@ -218,12 +218,13 @@ class FigureData:
         self.unstable = Spans()
         self.in_contact = {c: Spans() for c in self.contacts}
         self.polygons: list[tuple[int, np.ndarray]] = []
-        self._previous_active: str | None = None
+        self._previous_active: int | None = None  # the active contacts' bits
+        self._bits = np.left_shift(1, np.arange(len(self.contacts), dtype=np.int64))
 
     def _column(self, rows: np.ndarray, name: str) -> np.ndarray:
         return rows[:, self._index[name]]
 
-    def add(self, criteria: Criteria, rows: np.ndarray, active: list[str]) -> None:
+    def add(self, criteria: Criteria, rows: np.ndarray) -> None:
         """A batch: its criteria and its table rows (:func:`.io.table.table_rows`)."""
         n = len(rows)
         if not n:
@@ -268,11 +269,12 @@ class FigureData:
         for k, contact in enumerate(self.contacts):
             self.series[f'friction_{contact}'].add(t, column(rows, f'friction_{contact}_margin'))
             self.in_contact[contact].add(t, criteria.active[:, k])
-        self._polygons(criteria, active)
+        self._polygons(criteria)
 
-    def _polygons(self, criteria: Criteria, active: list[str]) -> None:
+    def _polygons(self, criteria: Criteria) -> None:
         """One polygon when the contacts change and at most one per POLYGON_PERIOD_NS."""
         counts = criteria.polygon_count.tolist()
+        active = (criteria.active.astype(np.int64) @ self._bits).tolist()
         previous = self._previous_active
         for i, (stamp, count) in enumerate(zip(criteria.stamp_ns.tolist(), counts,
                                                strict=True)):

@@ -485,8 +485,7 @@ def test_the_figure_keeps_a_bounded_sample_not_views_of_the_batches(standing_bag
     figure = FigureData(contacts, csv_columns(contacts), SAMPLES, buckets=20, path_points=50)
 
     def sink(criteria: object, arrivals: list[int]) -> None:
-        rows, active = table_rows(criteria, contacts)  # type: ignore[arg-type]
-        figure.add(criteria, rows, active)  # type: ignore[arg-type]
+        figure.add(criteria, table_rows(criteria))  # type: ignore[arg-type]
 
     session = InputSession(monitor, sink, capacity=37, keep_failed_rows=True)
     with InputBag(standing_bag, params) as bag:

@@ -10,6 +10,8 @@ Pinocchio's ``exp6``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -166,12 +168,14 @@ def test_joint_vectors_are_pinocchios_configuration(tmp_path) -> None:
         expected = pin.integrate(model, pin.neutral(model), step)
         np.testing.assert_allclose(q, expected, atol=1e-12)
         # Back to angles (kernels.joint_angles): the knee's as given, the wheel's wrapped,
-        # bit for bit numpy's arctan2 (the expression it replaced).
+        # bit for bit the C library's atan2 (numpy's arctan2, the expression it replaced,
+        # may differ from it by an ulp: its AVX-512 version does).
         back = robot.joint_positions_of(q)
         knee, wheel = robot.joint_names.index('knee'), robot.joint_names.index('wheel')
         assert back[knee] == angles[0]
         k = robot.idx_q[wheel]
-        assert back[wheel] == np.arctan2(q[k + 1], q[k])
+        assert back[wheel] == math.atan2(q[k + 1], q[k])
+        np.testing.assert_array_max_ulp(back[wheel], np.arctan2(q[k + 1], q[k]), maxulp=1)
         assert abs(np.angle(np.exp(1j * (back[wheel] - angles[2])))) < 1e-12
         assert largest_q == np.abs(q[7:]).max()
         assert largest_v == max(abs(rates[0]), abs(rates[2]))

@@ -13,6 +13,7 @@ import numpy as np
 from ..core.criteria import Criteria
 from ..core.events import Event, format_stamp
 from ..quantities import QUANTITIES, Quantity, values
+from .csv_format import RowFormatter
 
 
 def csv_columns(contacts: Sequence[str], quantities: Sequence[Quantity] = QUANTITIES
@@ -21,53 +22,51 @@ def csv_columns(contacts: Sequence[str], quantities: Sequence[Quantity] = QUANTI
     return ('t', 'contacts', *(c for q in quantities for c in q.columns(contacts)))
 
 
-def table_rows(criteria: Criteria, contact_names: Sequence[str],
-               quantities: Sequence[Quantity] = QUANTITIES) -> tuple[np.ndarray, list[str]]:
-    """A batch's numeric columns ``(n, columns - 2)`` and its ``contacts`` column (``a+b``)."""
+def table_rows(criteria: Criteria, quantities: Sequence[Quantity] = QUANTITIES) -> np.ndarray:
+    """A batch's numeric columns ``(n, columns - 2)`` (the ``contacts`` column aside)."""
     n = len(criteria)
     blocks = []
     for quantity in quantities:
         keep = quantity.csv_values()
         if keep:
             blocks.append(values(criteria, quantity)[..., keep].reshape(n, -1))
-    rows = np.concatenate(blocks, axis=1) if blocks else np.empty((n, 0))
-    active = ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)
-              for row in criteria.active.tolist()]
-    return rows, active
+    return np.concatenate(blocks, axis=1) if blocks else np.empty((n, 0))
+
+
+def contact_labels(active: np.ndarray, contact_names: Sequence[str]) -> list[str]:
+    """The ``contacts`` column of rows: the active contacts' names joined by ``+``."""
+    return ['+'.join(name for name, a in zip(contact_names, row, strict=True) if a)
+            for row in active.tolist()]
 
 
 class CsvWriter:
     """Write ``stability.csv`` batch by batch; undefined values are empty fields.
 
+    The numbers as ``'%.9g' % x`` writes them, by the compiled :mod:`.csv_format`.
+
     Args:
         path: The file (written from its header on).
         columns: Every column, ``t`` and ``contacts`` first (:func:`csv_columns`).
+        contact_names: The contacts, in the order of the rows' active flags.
     """
 
-    def __init__(self, path: Path, columns: Sequence[str]) -> None:
+    def __init__(self, path: Path, columns: Sequence[str], contact_names: Sequence[str]
+                 ) -> None:
         self.path = path
         self._level = columns.index('level') - 2 if 'level' in columns else None
-        self._format = ','.join(['%.9g'] * (len(columns) - 2))
-        self._stream = path.open('w')
-        self._stream.write(','.join(columns) + '\n')
+        self._formatter = RowFormatter(contact_names, len(columns) - 2)
+        self._stream = path.open('wb')
+        self._stream.write((','.join(columns) + '\n').encode())
 
-    def write(self, stamps: Sequence[int], active: Sequence[str], rows: np.ndarray) -> None:
-        """Append rows: header stamps [ns], ``contacts`` column, numeric columns.
-
-        Block by block: the rows as Python floats (which ``%`` formats) take four times the
-        matrix's memory.
-        """
-        level, numeric = self._level, self._format
+    def write(self, stamps: np.ndarray, active: np.ndarray, rows: np.ndarray) -> None:
+        """Append rows: header stamps [ns] (n,), active contacts (n, contacts), numbers."""
+        if self._level is not None and len(rows):
+            rows = rows.copy()
+            rows[:, self._level] = np.trunc(rows[:, self._level])  # an integer code
         for start in range(0, len(rows), _BLOCK):
-            lines = []
-            for stamp, contacts, row in zip(stamps[start:start + _BLOCK],
-                                            active[start:start + _BLOCK],
-                                            rows[start:start + _BLOCK].tolist(), strict=True):
-                if level is not None:
-                    row[level] = int(row[level])
-                lines.append(f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},'
-                             f'{contacts},' + numeric % tuple(row))
-            self._stream.write('\n'.join(lines).replace('nan', '') + '\n')
+            block = slice(start, start + _BLOCK)
+            self._stream.write(self._formatter.format(stamps[block], active[block],
+                                                      rows[block]))
 
     def close(self) -> None:
         """Close the file."""
@@ -90,7 +89,7 @@ class ResultTable:
         self.columns = csv_columns(contacts, quantities)
         self._values = np.full((max(capacity, 1), len(self.columns) - 2), np.nan)
         self._stamps: list[int] = []
-        self._active: list[str] = []
+        self._active: list[np.ndarray] = []
 
     def __len__(self) -> int:
         return len(self._stamps)
@@ -103,7 +102,12 @@ class ResultTable:
     @property
     def active(self) -> list[str]:
         """The active contacts of each row, as in the ``contacts`` column (``a+b``)."""
-        return self._active
+        return contact_labels(self._active_flags(), self.contacts)
+
+    def _active_flags(self) -> np.ndarray:
+        if not self._active:
+            return np.zeros((0, len(self.contacts)), dtype=bool)
+        return np.concatenate(self._active)
 
     @property
     def stamps_ns(self) -> np.ndarray:
@@ -116,7 +120,7 @@ class ResultTable:
 
     def add(self, criteria: Criteria, contact_names: tuple[str, ...]) -> None:
         """Append the rows of a batch of criteria."""
-        rows, active = table_rows(criteria, contact_names, self.quantities)
+        rows = table_rows(criteria, self.quantities)
         n = len(criteria)
         start = len(self._stamps)
         if start + n > len(self._values):
@@ -126,13 +130,13 @@ class ResultTable:
             self._values = grown
         self._values[start:start + n] = rows
         self._stamps.extend(criteria.stamp_ns.tolist())
-        self._active.extend(active)
+        self._active.append(criteria.active.copy())
 
     def write_csv(self, path: Path) -> None:
         """Write the table as ``stability.csv``."""
-        writer = CsvWriter(path, self.columns)
+        writer = CsvWriter(path, self.columns, self.contacts)
         try:
-            writer.write(self._stamps, self._active, self.values)
+            writer.write(self.stamps_ns, self._active_flags(), self.values)
         finally:
             writer.close()
 
