@@ -59,7 +59,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'stability-monitor = stability_monitor.cli:main',
+            'stability-monitor = stability_monitor.cli:console',
             'stability_monitor_node = stability_monitor.ros.node:main',
         ],
     },

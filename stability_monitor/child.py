@@ -24,11 +24,15 @@ FILES = ('stability_monitor.analysis_files', '_serve')
 #: second, pays off) [rows]; a shorter bag's are written in the analysis's process.
 PROCESS_MIN_ROWS = 20_000
 
-#: The child's program: ``module.function(inbox, outbox)`` on the two descriptors.
-_PROGRAM = ('import importlib, sys; from multiprocessing.connection import Connection; '
+#: The child's program: ``module.function(inbox, outbox)`` on the two descriptors, then an
+#: exit without the interpreter's clean-up once the function has returned (it has closed
+#: its files and answered): tearing down what it loaded (numba, Pinocchio, matplotlib)
+#: took 0.25-0.4 s that the parent waited for. An exception still exits the usual way.
+_PROGRAM = ('import importlib, os, sys; from multiprocessing.connection import Connection; '
             'getattr(importlib.import_module(sys.argv[1]), sys.argv[2])('
             'Connection(int(sys.argv[3]), writable=False), '
-            'Connection(int(sys.argv[4]), readable=False))')
+            'Connection(int(sys.argv[4]), readable=False)); '
+            'sys.stdout.flush(); sys.stderr.flush(); os._exit(0)')
 
 
 class Child:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -324,5 +325,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def console() -> None:
+    """The ``stability-monitor`` console script: :func:`main`, then the exit.
+
+    After ``analyze`` the interpreter exits without its clean-up: every file it wrote is
+    closed by then, and tearing down what it loaded (numba, Pinocchio, matplotlib) took
+    0.25-0.3 s of a run of a few seconds. Other commands (the node's rclpy among them)
+    exit the usual way.
+    """
+    argv = sys.argv[1:]
+    code = main(argv)
+    if argv[:1] == ['analyze']:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    console()
