@@ -10,7 +10,9 @@ the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.cl
 cores the files are written while the next batches are measured: each batch goes through
 a pipe (pickled; :class:`.child.Child`), sent by a thread so that the analysis does not
 wait for the child, and the child sends back what :meth:`~AnalysisFiles.close` returns or
-the error that stopped it. With :attr:`FilesSpec.finish_rows` the batches come as the
+the error that stopped it; this process then draws the figure from the child's figure
+data (so the child needs no matplotlib, and this one imports it while the child
+finishes). With :attr:`FilesSpec.finish_rows` the batches come as the
 session measured them (:class:`~.core.monitor.DetachedRows`, about 2 kB a row) and the
 child's own monitor computes them (the staged rows, then the criteria): that work moves
 to the second core, which writing the files alone left half idle.
@@ -62,6 +64,8 @@ class FilesSummary:
         events: The events, in :meth:`.Event.order`.
         events_csv: Path of ``events.csv`` (None until written).
         problems: How many rows each diagnostic flags (:func:`.diagnostics.summarize`).
+        figure: The figure's data, when :meth:`AnalysisFiles.close` left the drawing to
+            the caller (the files process does: :class:`FilesProcess` draws it).
     """
 
     rows: int = 0
@@ -73,6 +77,7 @@ class FilesSummary:
     events: list[Event] = field(default_factory=list)
     events_csv: Path | None = None
     problems: Counter[str] = field(default_factory=Counter)
+    figure: FigureData | None = None
 
 
 @dataclass(frozen=True)
@@ -214,11 +219,12 @@ class AnalysisFiles:
         if self.output is not None:
             self.output.write(criteria, log_times)
 
-    def close(self) -> FilesSummary:
+    def close(self, draw: bool = True) -> FilesSummary:
         """Finish the files.
 
         The events still going on end; ``events.csv`` is written, and the figure if
-        there is a row.
+        there is a row: drawn, or with ``draw=False`` its data in the summary, for
+        :func:`draw_figure`.
         """
         summary = self.summary
         summary.events.extend(self.detector.finish())
@@ -228,11 +234,9 @@ class AnalysisFiles:
             summary.events_csv = self.spec.out_dir / 'events.csv'
             write_events(summary.events_csv, summary.events)
             if self.figure is not None and summary.rows:
-                from .plot import plot_analysis
-
-                plot = self.spec.out_dir / 'stability.png'
-                plot_analysis(self.figure, plot, title=self.spec.title, events=summary.events)
-                summary.plot = plot
+                summary.figure = self.figure
+                if draw:
+                    draw_figure(summary, self.spec)
         return summary
 
     def abort(self) -> None:
@@ -243,15 +247,28 @@ class AnalysisFiles:
             writer.__exit__(None, None, None)
 
 
+def draw_figure(summary: FilesSummary, spec: FilesSpec) -> None:
+    """Draw ``stability.png`` from the summary's figure data (then dropped)."""
+    if summary.figure is None:
+        return
+    from .plot import plot_analysis
+
+    plot = spec.out_dir / 'stability.png'
+    with _writing():
+        plot_analysis(summary.figure, plot, title=spec.title, events=summary.events)
+    summary.plot = plot
+    summary.figure = None
+
+
 def load_kernels() -> None:
     """Import what the files of an analysis need and load (or compile) the kernels.
 
     The kernels' types do not depend on the robot: the stock humanoid's monitor loads them
     all, and any robot's monitor is then made in milliseconds (make's warm-up compiles
     them so once at install). The files process does this before its spec comes, while
-    the analysis starts.
+    the analysis starts. Not matplotlib: the analysis's process draws the figure
+    (:class:`FilesProcess`), and imports it while the files process finishes.
     """
-    from . import plot  # noqa: F401 - matplotlib
     from .core import RobotModel, StabilityMonitor, load_params
     from .io import output_bag, writer  # noqa: F401
     from .io.csv_format import RowFormatter
@@ -295,7 +312,7 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         result: Any = None
         if files is not None and not error:
             try:
-                result = files.close() if kind == 'close' else files.abort()
+                result = files.close(draw=False) if kind == 'close' else files.abort()
             except Exception as err:
                 error = _describe(err)
         outbox.send(('error', error) if error else ('done', result))
@@ -319,6 +336,7 @@ class FilesProcess:
 
     def __init__(self, spec: FilesSpec, child: Child | None = None) -> None:
         self._child = Child(*FILES) if child is None else child
+        self._spec = spec
         self._failed = ''
         # A thread sends the messages, so that this process goes on measuring while the
         # child is busy: a batch (2-3 MB pickled) is far more than a pipe's worth, so a
@@ -349,8 +367,9 @@ class FilesProcess:
         self._queue.put(('add', rows, log_times))
 
     def close(self) -> FilesSummary:
-        """Finish the files in the child; its summary."""
+        """Finish the files in the child, then draw the figure here; the summary."""
         summary: FilesSummary = self._finish(('close',))
+        draw_figure(summary, self._spec)
         return summary
 
     def abort(self) -> None:
@@ -361,6 +380,8 @@ class FilesProcess:
     def _finish(self, message: tuple[Any, ...]) -> Any:
         value = None
         self._queue.put(message)
+        if message[0] == 'close' and self._spec.write_plot:
+            from . import plot  # noqa: F401 - matplotlib, while the child finishes
         self._sender.join()
         try:
             if not self._failed:
