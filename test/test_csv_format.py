@@ -6,10 +6,16 @@ import math
 import struct
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stability_monitor.io.csv_format import RowFormatter, format_rows
+from stability_monitor.io.csv_format import (
+    MAX_CONTACTS,
+    RowFormatter,
+    format_rows,
+    python_line,
+)
 from stability_monitor.io.table import CsvWriter
 
 
@@ -90,6 +96,44 @@ def test_rows_python_formats_are_spliced_in_order() -> None:
         fields = ','.join(python_field(x) for x in row)
         expected.append(f'{stamp // 10**9}.{stamp % 10**9:09d},{label},{fields}\n')
     assert text == ''.join(expected)
+
+
+def test_labels_of_many_contacts_and_any_truth_values() -> None:
+    """Every set of up to MAX_CONTACTS contacts has its own label (a bit mask: no
+    overflow at the top bit); a nonzero flag is active whatever its value."""
+    contacts = tuple(f'c{k}' for k in range(MAX_CONTACTS))
+    n = MAX_CONTACTS + 2
+    active = np.zeros((n, MAX_CONTACTS), dtype=np.int8)
+    for row in range(MAX_CONTACTS):
+        active[row, row] = 2
+    active[-2, -2:] = -1
+    active[-1, :] = 1
+    lines = RowFormatter(contacts, 0).format(np.arange(n), active, np.empty((n, 0))).decode()
+    labels = [line.split(',')[1] for line in lines.splitlines()]
+    assert labels == [*contacts, 'c61+c62', '+'.join(contacts)]
+    with pytest.raises(ValueError, match='at most 63'):
+        RowFormatter((*contacts, 'one_more'), 1)
+
+
+def test_malformed_blocks_are_refused() -> None:
+    formatter = RowFormatter(('l', 'r'), 2)
+    good = (np.arange(3), np.ones((3, 2), dtype=bool), np.zeros((3, 2)))
+    assert formatter.format(*good).decode().splitlines()[0] == '0.000000000,l+r,0,0'
+    with pytest.raises(ValueError, match='stamps of shape'):  # would read past the end
+        formatter.format(np.arange(2), *good[1:])
+    with pytest.raises(ValueError, match='integer nanoseconds'):
+        formatter.format(np.arange(3) * 0.5, *good[1:])
+    with pytest.raises(ValueError, match='active contacts of shape'):
+        formatter.format(good[0], np.ones((3, 1), dtype=bool), good[2])
+
+
+@pytest.mark.parametrize('columns', [0, 1, 3])
+def test_python_line_is_the_kernels_line(columns: int) -> None:
+    values = np.linspace(-2.5, 7.0, 4 * columns).reshape(4, columns)
+    stamps = np.array([-1, 0, 10**9 + 5, 2**62])
+    text = RowFormatter(('a',), columns).format(stamps, np.ones((4, 1), dtype=bool), values)
+    assert text.decode() == ''.join(python_line(int(t), 'a', row.tolist())
+                                    for t, row in zip(stamps, values, strict=True))
 
 
 def test_the_writer_writes_the_header_blocks_and_integer_level(tmp_path) -> None:

@@ -11,9 +11,12 @@ lies in ``[1e8, 1e9)`` and its nearest integer holds the nine digits. ``s`` is c
 double precision with one multiplication or division by a power of ten (exact up to
 ``10**22``, correctly rounded beyond), so its error is below ``2.3e-7`` (two roundings of
 ``2**-53`` relative, ``s < 1e9``). Rounding ``s`` is therefore exact unless its fraction
-lies within that error of one half; the kernel leaves such a value (about one in two
-million), subnormal and huge ones (``|e| > 290``) to Python's own formatting, which
-:class:`RowFormatter` applies to that row alone.
+lies within that error of one half; the kernel leaves such a value (its fraction within
+``_GUARD`` of a half: about one in 500,000), subnormal and huge ones (``|e| > 290``) to
+Python's own formatting, which :class:`RowFormatter` applies to that row alone. (The bound
+is tighter: the power of ten is exact up to ``10**22``, else within ``2**-53`` relative,
+and the product's own rounding is within ``2**-24`` absolute for ``s < 2**30``: ``1.7e-7``;
+the guard is six times that.)
 """
 
 from __future__ import annotations
@@ -33,7 +36,10 @@ _GUARD = 1e-6
 #: The largest decimal exponent the kernel formats (beyond: Python).
 _MAX_EXPONENT = 290
 
-#: The longest field the kernel writes: ``-1.23456789e-290``.
+#: Contacts a :class:`RowFormatter` can label (their set is an int64 bit mask).
+MAX_CONTACTS = 63
+
+#: The longest field the kernel writes: a three-digit exponent, ``-1.23456789e-100``.
 FIELD_BYTES = 16
 
 
@@ -176,19 +182,26 @@ def format_rows(stamps: np.ndarray, labels: np.ndarray, label_bytes: np.ndarray,
 
 def python_line(stamp: int, label: str, row: Sequence[float]) -> str:
     """One line as Python's ``%.9g`` writes it (the kernel's reference, and its fallback)."""
-    numbers = ','.join('' if math.isnan(v) else f'{v:.9g}' for v in row)
-    return f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d},{label},{numbers}\n'
+    fields = [f'{stamp // 1_000_000_000}.{stamp % 1_000_000_000:09d}', label]
+    fields.extend('' if math.isnan(v) else f'{v:.9g}' for v in row)
+    return ','.join(fields) + '\n'
 
 
 class RowFormatter:
     """Format blocks of rows into CSV bytes; one label per distinct set of active contacts.
 
+    One formatter per file: its buffer and labels are not shared between threads.
+
     Args:
-        contacts: The contacts' names (the ``contacts`` column joins the active ones by ``+``).
+        contacts: The contacts' names (the ``contacts`` column joins the active ones by
+            ``+``), at most :data:`MAX_CONTACTS` (a set of them is a bit mask).
         columns: The numeric columns.
     """
 
     def __init__(self, contacts: Sequence[str], columns: int) -> None:
+        if len(contacts) > MAX_CONTACTS:
+            raise ValueError(f'{len(contacts)} contacts: the CSV writer labels at most '
+                             f'{MAX_CONTACTS} (a set of active contacts is a 63-bit mask)')
         self.contacts = tuple(contacts)
         self.columns = columns
         self._labels: dict[int, int] = {}
@@ -199,7 +212,7 @@ class RowFormatter:
         self._weights = np.left_shift(1, np.arange(len(self.contacts), dtype=np.int64))
 
     def _label_indices(self, active: np.ndarray) -> np.ndarray:
-        codes = active.astype(np.int64) @ self._weights
+        codes = active.astype(bool).astype(np.int64) @ self._weights
         distinct, inverse = np.unique(codes, return_inverse=True)
         for code in distinct.tolist():
             if code not in self._labels:
@@ -218,10 +231,14 @@ class RowFormatter:
     def format(self, stamps: np.ndarray, active: np.ndarray, values: np.ndarray) -> bytes:
         """The lines of a block: stamps [ns] (n,), active contacts (n, contacts), values."""
         n = len(values)
-        if values.shape != (n, self.columns) or active.shape != (n, len(self.contacts)):
-            raise ValueError(f'rows of shape {values.shape} and active contacts of shape '
-                             f'{active.shape} for {self.columns} columns and '
-                             f'{len(self.contacts)} contacts')
+        if (values.shape != (n, self.columns) or active.shape != (n, len(self.contacts))
+                or np.shape(stamps) != (n,)):
+            raise ValueError(f'rows of shape {values.shape}, active contacts of shape '
+                             f'{active.shape} and stamps of shape {np.shape(stamps)} for '
+                             f'{self.columns} columns and {len(self.contacts)} contacts')
+        if not np.issubdtype(np.asarray(stamps).dtype, np.integer):
+            raise ValueError(f'stamps of type {np.asarray(stamps).dtype}: integer '
+                             f'nanoseconds expected')
         stamps = np.ascontiguousarray(stamps, dtype=np.int64)
         labels = self._label_indices(active)
         values = np.ascontiguousarray(values, dtype=np.float64)
