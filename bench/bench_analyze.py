@@ -248,17 +248,30 @@ def breakdown(path: Path, params_file: Path, urdf: Path | None) -> dict[str, flo
     return out
 
 
-#: Runs the CLI and prints its peak RSS (VmHWM: of this process image only; a forked
-#: child's ru_maxrss would also count the parent's pages), then the largest of the
-#: children's (the process writing the files: a fresh interpreter, so its own pages).
-_CLI = """import resource, sys
-from stability_monitor.cli import main
-try:
-    code = main(sys.argv[1:])
-finally:
+#: Runs the CLI as the console script does (``cli.console``, which exits without the
+#: interpreter's clean-up after analyze; ``main`` in a tree older than it) and prints its
+#: peak RSS (VmHWM: of this process image only; a forked child's ru_maxrss would also
+#: count the parent's pages), then the largest of the children's (the process writing the
+#: files: a fresh interpreter, so its own pages), just before the process exits.
+_CLI = """import os, resource, sys
+from stability_monitor import cli
+
+def report():
     status = open('/proc/self/status').read()
     print('VmHWM', status.split('VmHWM:')[1].split()[0], file=sys.stderr)
     print('CHILD', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, file=sys.stderr)
+
+exit_now = os._exit
+def reported_exit(code):
+    report()
+    exit_now(code)
+os._exit = reported_exit
+if hasattr(cli, 'console'):
+    cli.console()
+try:
+    code = cli.main(sys.argv[1:])
+finally:
+    report()
 sys.exit(code)
 """
 
@@ -285,9 +298,15 @@ def cli(path: Path, params_file: Path, urdf: Path | None, tree: Path | None = No
     return seconds, peak_kib / 1024, child_kib / 1024
 
 
-def _env(tree: Path | None) -> dict[str, str] | None:
-    """The environment of a process running ``tree``'s code (None: this one's)."""
-    return None if tree is None else {**os.environ, 'PYTHONPATH': str(tree)}
+def _env(tree: Path | None) -> dict[str, str]:
+    """The environment of a process running ``tree``'s code (None: this one's, installed
+    editable). PYTHONSAFEPATH: ``python -c`` would otherwise put the working directory
+    first on ``sys.path``, and run from a project root, that tree's code (this one's)
+    instead of ``tree``'s."""
+    env = {**os.environ, 'PYTHONSAFEPATH': '1'}
+    if tree is not None:
+        env['PYTHONPATH'] = str(tree)
+    return env
 
 
 def stages(path: Path, params_file: Path, urdf: Path | None, tree: Path) -> tuple[float, float]:

@@ -52,6 +52,11 @@ class Child:
         env = dict(os.environ)
         env['PYTHONPATH'] = os.pathsep.join(
             p for p in (package_root, env.get('PYTHONPATH', '')) if p)
+        # `python -c` puts the working directory first on sys.path: run from a source
+        # checkout (a colcon workspace's src/), the child would import that copy of the
+        # package, not this process's (PYTHONSAFEPATH: Python 3.11+; earlier ones ignore
+        # it, and a working directory without the package is harmless).
+        env['PYTHONSAFEPATH'] = '1'
         try:
             self.process = subprocess.Popen(
                 [sys.executable, '-c', _PROGRAM, module, function, str(to_child),

@@ -245,6 +245,19 @@ def test_a_script_without_a_main_guard_can_analyze(standing_bag: Path, tmp_path:
     assert done.stdout.split() == ['rows', str(SAMPLES)]
 
 
+def test_the_files_process_runs_this_processs_package(standing_bag: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Started from a folder holding another copy of the package (a source checkout),
+    the files' process still imports the one this process runs, not the folder's."""
+    decoy = tmp_path / 'stability_monitor'
+    decoy.mkdir()
+    (decoy / '__init__.py').write_text("raise ImportError('the copy in the working directory')\n")
+    monkeypatch.chdir(tmp_path)
+    summary = analyze(standing_bag, load_params(PARAMS), out_dir=tmp_path / 'out',
+                      files_process=True, write_bag=False, write_plot=False)
+    assert summary.samples == SAMPLES
+
+
 def test_sqlite_bag_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / 'sqlite'
     write_standing_bag(bag, storage=StoragePlugin.SQLITE3)
