@@ -207,3 +207,85 @@ def test_input_encoders_match_rosbags(joint_names: list[str], stamp: int, with_v
         wrench_stamped_generic(stamp, frame, six[:3], six[3:6])
     assert messages.odometry(stamp, frame, 'base', six[:3], six[3:7], six[7:10], six[10:]) == \
         odometry_generic(stamp, frame, 'base', six[:3], six[3:7], six[7:10], six[10:])
+
+
+def _outcome(decode: Any, raw: bytes) -> Any:
+    """A decoded sample as comparable fields (arrays as lists), or the error's type."""
+    try:
+        sample = decode(raw)
+    except CdrError:
+        return CdrError
+    return {name: value.tolist() if isinstance(value, np.ndarray) else value
+            for name, value in ((n, getattr(sample, n)) for n in sample.__slots__)}
+
+
+def _variant(raw: bytes, how: int) -> bytes:
+    """The message itself, or one of the same length that must not pass for its layout:
+    big-endian encapsulation (same bytes), a sequence count or a string byte changed."""
+    changed = bytearray(raw)
+    if how == 1:
+        changed[1] = 0x00  # CDR_BE
+    elif how == 2:
+        changed[-9] ^= 0x01  # a value's byte (taken as it is)
+    elif how == 3 and len(raw) > 20:
+        changed[16] ^= 0x20  # in the frame's string, or its length
+    return bytes(changed)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(names, min_size=1, max_size=3), st.lists(frames, min_size=1, max_size=3),
+       st.lists(st.tuples(st.integers(0, 2), st.integers(0, 2), st.booleans(),
+                          st.integers(0, 3), stamps, finite), min_size=1, max_size=40))
+def test_stream_decoders_equal_a_fresh_decode_of_every_message(
+        joint_names: list[list[str]], frame_ids: list[str],
+        stream: list[tuple[int, int, bool, int, int, float]]) -> None:
+    """The stream's decoders remember each length's layout; whatever the order of the
+    layouts (split joint states, frames that change, lengths that collide) and whatever
+    a message of a known length holds instead (another encapsulation, other counts or
+    names), each message decodes as a decoder that has seen nothing decodes it."""
+    from stability_monitor.io.decode import InputDecoder
+
+    stream_decoder = InputDecoder()
+    for which, frame_at, with_velocity, how, stamp, value in stream:
+        chosen = tuple(joint_names[which % len(joint_names)])
+        frame = frame_ids[frame_at % len(frame_ids)]
+        values = np.full(len(chosen), value)
+        raws = [
+            (lambda d: d.joints, joint_state_generic(stamp, chosen, values,
+                                                     values * 2 if with_velocity else None)),
+            (lambda d: d.wrench, wrench_stamped_generic(stamp, frame, np.full(3, value),
+                                                        np.full(3, -value))),
+            (lambda d: d.odometry, odometry_generic(stamp, frame, frame[::-1], np.full(3, value),
+                                                    np.array([0.0, 0.0, 0.0, 1.0]),
+                                                    np.full(3, value), np.full(3, value))),
+        ]
+        for method, message in raws:
+            raw = _variant(message, how)
+            assert _outcome(method(stream_decoder), raw) == \
+                _outcome(method(InputDecoder()), raw)
+
+
+def test_the_stream_decoders_take_their_remembered_layouts() -> None:
+    """The second message of a layout is read by the remembered one (not by the
+    field-by-field path, which is not called), with its own stamp and values."""
+    from stability_monitor.io import cdr
+
+    decoders = (cdr.JointStateDecoder(), cdr.WrenchDecoder(), cdr.OdometryDecoder())
+    def messages_at(stamp: int) -> list[bytes]:
+        return [joint_state_generic(stamp, ('a', 'bb'), np.array([stamp, 1.0]), np.ones(2)),
+                wrench_stamped_generic(stamp, 'sole', np.full(3, stamp), np.zeros(3)),
+                odometry_generic(stamp, 'odom', 'base', np.full(3, stamp),
+                                 np.array([0, 0, 0, 1.0]), np.zeros(3), np.zeros(3))]
+    for decoder, raw in zip(decoders, messages_at(7), strict=True):
+        decoder(raw)
+    original = cdr._header
+    cdr._header = None  # type: ignore[assignment]
+    try:
+        joints, wrench, odometry = (decoder(raw) for decoder, raw
+                                    in zip(decoders, messages_at(9), strict=True))
+    finally:
+        cdr._header = original
+    assert (joints.stamp_ns, joints.names, joints.position.tolist()) == (9, ('a', 'bb'), [9, 1])
+    assert (wrench.stamp_ns, wrench.frame, wrench.force_in_frame.tolist()) == (9, 'sole', [9] * 3)
+    assert (odometry.stamp_ns, odometry.frame_id, odometry.child_frame_id) == (9, 'odom', 'base')
+    assert odometry.position_in_world.tolist() == [9, 9, 9]

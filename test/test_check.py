@@ -50,7 +50,7 @@ def _rewrite(source: Path, target: Path, topic: str, change: Callable[[bytes], b
 def _wrench(change: Callable[[object], tuple[str, np.ndarray, np.ndarray]]
             ) -> Callable[[bytes], bytes]:
     def rewrite(raw: bytes) -> bytes:
-        wrench = InputDecoder.wrench(raw)
+        wrench = InputDecoder().wrench(raw)
         frame, force, torque = change(wrench)
         return messages.wrench_stamped(wrench.stamp_ns, frame, force, torque)
     return rewrite

@@ -9,6 +9,14 @@ path; anything else raises :class:`CdrError` and the caller falls back to the ge
 Layout reminders (XCDR1): a 4-byte encapsulation header, then fields aligned to their size
 relative to the end of that header; strings are ``uint32`` length (with the NUL) + bytes;
 sequences are ``uint32`` count + elements.
+
+A stream repeats its layout: the same frame names (and joint names), so the same bytes
+between the stamp and the numbers, at the same offsets. The decoders of a stream
+(:class:`WrenchDecoder`, :class:`OdometryDecoder`, :class:`JointStateDecoder`) remember
+the last layout of each message length: a message of that length whose bytes from the
+stamp to the numbers are the remembered ones is read by one ``struct`` call at the
+remembered offsets (the same values as the field-by-field reading, which every other
+message takes and which then remembers its layout).
 """
 
 from __future__ import annotations
@@ -22,12 +30,14 @@ import numpy as np
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
 
 _HEADER_LE = (b'\x00\x01\x00\x00', b'\x00\x01\x00\x01', b'\x00\x01\x00\x02', b'\x00\x01\x00\x03')
+_HEADERS = frozenset(_HEADER_LE)
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _F64x3 = struct.Struct('<3d')
 _F64x6 = struct.Struct('<6d')
 _F64x7 = struct.Struct('<7d')
 _EMPTY = np.zeros(0)
+_F8 = np.dtype('<f8')  # positional, a dtype object: a third of the call by keywords
 
 
 class CdrError(ValueError):
@@ -69,7 +79,7 @@ def _doubles(buf: bytes | memoryview, pos: int) -> tuple[np.ndarray, int]:
     end = pos + 8 * count
     if end > len(buf):
         raise CdrError('truncated float64 sequence')
-    return np.frombuffer(buf, dtype='<f8', count=count, offset=pos), end
+    return np.frombuffer(buf, _F8, count, pos), end
 
 
 def stamp_of(buf: bytes | memoryview) -> int:
@@ -90,11 +100,16 @@ def decode_triple(buf: bytes | memoryview, count: int = 3) -> np.ndarray:
 
 
 class JointStateDecoder:
-    """Decode ``sensor_msgs/msg/JointState``; the name list is cached while it repeats."""
+    """Decode ``sensor_msgs/msg/JointState``; names and layout cached while they repeat."""
 
     def __init__(self) -> None:
         self._names_bytes = b''
         self._names: tuple[str, ...] = ()
+        # message length -> (the bytes from the stamp's end to the positions' count, the
+        # names, the struct of header and counts, positions' count and offset, velocities'
+        # likewise): split joint states alternate between layouts
+        self._layouts: dict[int, tuple[bytes, tuple[str, ...], struct.Struct, int, int, int,
+                                       int]] = {}
 
     def __call__(self, buf: bytes | memoryview) -> JointStateSample:
         """Decode one message.
@@ -102,6 +117,16 @@ class JointStateDecoder:
         Raises:
             CdrError: malformed, truncated, or not little-endian.
         """
+        layout = self._layouts.get(len(buf))
+        if layout is not None:
+            middle, names, fixed, positions, at, velocities, vat = layout
+            if buf[12:12 + len(middle)] == middle:
+                head, sec, nanosec, n, m = fixed.unpack_from(buf)
+                if head in _HEADERS and n == positions and m == velocities:
+                    return JointStateSample(
+                        sec * 1_000_000_000 + nanosec, names,
+                        np.frombuffer(buf, _F8, n, at) if n else _EMPTY,
+                        np.frombuffer(buf, _F8, m, vat) if m else None)
         _check(buf)
         try:
             stamp, _, pos = _header(buf)
@@ -122,11 +147,19 @@ class JointStateDecoder:
                 names = tuple(decoded)
                 self._names_bytes = bytes(buf[start:pos])
                 self._names = names
+            position_count = _align(pos, 4)
             position, pos = _doubles(buf, pos)
+            velocity_count = _align(pos, 4)
             velocity, pos = _doubles(buf, pos)
         except struct.error as err:
             raise CdrError(f'truncated JointState: {err}') from err
-        return JointStateSample(stamp, names, position, velocity if len(velocity) else None)
+        n, m = len(position), len(velocity)
+        self._layouts[len(buf)] = (
+            bytes(buf[12:position_count]), names,
+            struct.Struct(f'<4siI{position_count - 12}xI{velocity_count - position_count - 4}xI'),
+            n, _align(position_count + 4, 8) if n else 0,
+            m, _align(velocity_count + 4, 8) if m else 0)
+        return JointStateSample(stamp, names, position, velocity if m else None)
 
 
 def decode_wrench_stamped(buf: bytes | memoryview) -> WrenchSample:
@@ -166,6 +199,75 @@ def decode_odometry(buf: bytes | memoryview) -> tuple[OdometrySample, str, str]:
     sample = OdometrySample(stamp, values[:3], values[3:7], values[7:10], values[10:], frame,
                             child)
     return sample, frame, child
+
+
+class WrenchDecoder:
+    """Decode ``geometry_msgs/msg/WrenchStamped``; the layout cached while it repeats.
+
+    The field-by-field reading is :func:`decode_wrench_stamped`.
+    """
+
+    def __init__(self) -> None:
+        # message length -> (the frame's bytes, the frame, the struct of header and wrench)
+        self._layouts: dict[int, tuple[bytes, str, struct.Struct]] = {}
+
+    def __call__(self, buf: bytes | memoryview) -> WrenchSample:
+        """Decode one message.
+
+        Raises:
+            CdrError: malformed, truncated, or not little-endian.
+        """
+        layout = self._layouts.get(len(buf))
+        if layout is not None:
+            middle, frame, fixed = layout
+            if buf[12:12 + len(middle)] == middle:
+                head, sec, nanosec, *values = fixed.unpack_from(buf)
+                if head in _HEADERS:
+                    both = np.array(values)
+                    return WrenchSample(sec * 1_000_000_000 + nanosec, frame, both[:3],
+                                        both[3:])
+        sample = decode_wrench_stamped(buf)
+        _, end = _string(buf, 12)
+        values_at = _align(end, 8)
+        self._layouts[len(buf)] = (bytes(buf[12:end]), sample.frame,
+                                   struct.Struct(f'<4siI{values_at - 12}x6d'))
+        return sample
+
+
+class OdometryDecoder:
+    """Decode ``nav_msgs/msg/Odometry``; the layout cached while it repeats.
+
+    The field-by-field reading is :func:`decode_odometry`.
+    """
+
+    def __init__(self) -> None:
+        # message length -> (frame's and child's bytes, frame, child, struct of header,
+        # pose and twist)
+        self._layouts: dict[int, tuple[bytes, str, str, struct.Struct]] = {}
+
+    def __call__(self, buf: bytes | memoryview) -> OdometrySample:
+        """Decode one message.
+
+        Raises:
+            CdrError: malformed, truncated, or not little-endian.
+        """
+        layout = self._layouts.get(len(buf))
+        if layout is not None:
+            middle, frame, child, fixed = layout
+            if buf[12:12 + len(middle)] == middle:
+                head, sec, nanosec, *numbers = fixed.unpack_from(buf)
+                if head in _HEADERS:
+                    values = np.array(numbers)
+                    return OdometrySample(sec * 1_000_000_000 + nanosec, values[:3],
+                                          values[3:7], values[7:10], values[10:], frame,
+                                          child)
+        sample, frame, child = decode_odometry(buf)
+        _, pos = _string(buf, 12)
+        _, pos = _string(buf, pos)
+        pose_at = _align(pos, 8)
+        self._layouts[len(buf)] = (bytes(buf[12:pos]), frame, child,
+                                   struct.Struct(f'<4siI{pose_at - 12}x7d288x6d'))
+        return sample
 
 
 class StampedEncoder:

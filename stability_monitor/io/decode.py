@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
-from .cdr import CdrError, JointStateDecoder, decode_odometry, decode_wrench_stamped
+from .cdr import CdrError, JointStateDecoder, OdometryDecoder, WrenchDecoder
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
@@ -48,6 +48,8 @@ class InputDecoder:
 
     def __init__(self) -> None:
         self._joints = JointStateDecoder()
+        self._wrench = WrenchDecoder()
+        self._odometry = OdometryDecoder()
 
     def joints(self, raw: bytes | memoryview) -> JointStateSample:
         """A ``sensor_msgs/JointState``."""
@@ -60,11 +62,10 @@ class InputDecoder:
                                 np.asarray(msg.position, dtype=float),
                                 velocity if len(velocity) else None)
 
-    @staticmethod
-    def wrench(raw: bytes | memoryview) -> WrenchSample:
+    def wrench(self, raw: bytes | memoryview) -> WrenchSample:
         """A ``geometry_msgs/WrenchStamped``."""
         try:
-            return decode_wrench_stamped(raw)
+            return self._wrench(raw)
         except CdrError as err:
             msg = _generic(raw, WRENCH_STAMPED, err)
         w = msg.wrench
@@ -72,11 +73,10 @@ class InputDecoder:
                             np.array([w.force.x, w.force.y, w.force.z]),
                             np.array([w.torque.x, w.torque.y, w.torque.z]))
 
-    @staticmethod
-    def odometry(raw: bytes | memoryview) -> OdometrySample:
+    def odometry(self, raw: bytes | memoryview) -> OdometrySample:
         """A ``nav_msgs/Odometry``."""
         try:
-            return decode_odometry(raw)[0]
+            return self._odometry(raw)
         except CdrError as err:
             msg = _generic(raw, ODOMETRY, err)
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
