@@ -266,26 +266,36 @@ def test_stream_decoders_equal_a_fresh_decode_of_every_message(
 
 
 def test_the_stream_decoders_take_their_remembered_layouts() -> None:
-    """The second message of a layout is read by the remembered one (not by the
-    field-by-field path, which is not called), with its own stamp and values."""
+    """Once seen, a layout is read by the remembered one (the field-by-field path is not
+    called), with the message's own stamp and values; so are layouts that alternate at
+    one length (two feet's frames, split joint states)."""
     from stability_monitor.io import cdr
 
     decoders = (cdr.JointStateDecoder(), cdr.WrenchDecoder(), cdr.OdometryDecoder())
-    def messages_at(stamp: int) -> list[bytes]:
-        return [joint_state_generic(stamp, ('a', 'bb'), np.array([stamp, 1.0]), np.ones(2)),
-                wrench_stamped_generic(stamp, 'sole', np.full(3, stamp), np.zeros(3)),
+
+    def messages_at(stamp: int, side: int) -> list[bytes]:
+        sole, joints = ('left_sole', ('a', 'bb')) if side else ('rightsole', ('cc', 'd'))
+        return [joint_state_generic(stamp, joints, np.array([stamp, 1.0]), np.ones(2)),
+                wrench_stamped_generic(stamp, sole, np.full(3, stamp), np.zeros(3)),
                 odometry_generic(stamp, 'odom', 'base', np.full(3, stamp),
                                  np.array([0, 0, 0, 1.0]), np.zeros(3), np.zeros(3))]
-    for decoder, raw in zip(decoders, messages_at(7), strict=True):
-        decoder(raw)
+    for side in (0, 1):
+        for decoder, raw in zip(decoders, messages_at(7, side), strict=True):
+            decoder(raw)
     original = cdr._header
     cdr._header = None  # type: ignore[assignment]
     try:
-        joints, wrench, odometry = (decoder(raw) for decoder, raw
-                                    in zip(decoders, messages_at(9), strict=True))
+        decoded = [[decoder(raw) for decoder, raw
+                    in zip(decoders, messages_at(9 + side, side), strict=True)]
+                   for side in (0, 1, 0, 1)]
     finally:
         cdr._header = original
-    assert (joints.stamp_ns, joints.names, joints.position.tolist()) == (9, ('a', 'bb'), [9, 1])
-    assert (wrench.stamp_ns, wrench.frame, wrench.force_in_frame.tolist()) == (9, 'sole', [9] * 3)
-    assert (odometry.stamp_ns, odometry.frame_id, odometry.child_frame_id) == (9, 'odom', 'base')
-    assert odometry.position_in_world.tolist() == [9, 9, 9]
+    for side, (joints, wrench, odometry) in zip((0, 1, 0, 1), decoded, strict=True):
+        stamp = 9 + side
+        assert (joints.stamp_ns, joints.position.tolist()) == (stamp, [stamp, 1])
+        assert joints.names == (('a', 'bb') if side else ('cc', 'd'))
+        assert (wrench.stamp_ns, wrench.force_in_frame.tolist()) == (stamp, [stamp] * 3)
+        assert wrench.frame == ('left_sole' if side else 'rightsole')
+        assert (odometry.stamp_ns, odometry.frame_id, odometry.child_frame_id) == \
+            (stamp, 'odom', 'base')
+        assert odometry.position_in_world.tolist() == [stamp] * 3

@@ -40,6 +40,36 @@ _EMPTY = np.zeros(0)
 _F8 = np.dtype('<f8')  # positional, a dtype object: a third of the call by keywords
 
 
+#: Layouts remembered for one message length: decoders are shared by streams (the feet's
+#: wrench topics, whose frames' names may give one length; split joint states); beyond,
+#: the least recent is forgotten.
+LAYOUTS_PER_LENGTH = 4
+
+
+class _Layouts:
+    """The layouts a decoder has seen: per message length, the most recent first.
+
+    Each is a tuple whose first item is the message's bytes from the stamp's end to the
+    numbers.
+    """
+
+    __slots__ = ('_by_length',)
+
+    def __init__(self) -> None:
+        self._by_length: dict[int, list[tuple[Any, ...]]] = {}
+
+    def find(self, buf: bytes | memoryview) -> tuple[Any, ...] | None:
+        for layout in self._by_length.get(len(buf), ()):
+            middle = layout[0]
+            if buf[12:12 + len(middle)] == middle:
+                return layout
+        return None
+
+    def remember(self, length: int, layout: tuple[Any, ...]) -> None:
+        known = [old for old in self._by_length.get(length, ()) if old[0] != layout[0]]
+        self._by_length[length] = [layout, *known][:LAYOUTS_PER_LENGTH]
+
+
 class CdrError(ValueError):
     """The buffer is not a well-formed little-endian CDR message of the expected type."""
 
@@ -105,11 +135,9 @@ class JointStateDecoder:
     def __init__(self) -> None:
         self._names_bytes = b''
         self._names: tuple[str, ...] = ()
-        # message length -> (the bytes from the stamp's end to the positions' count, the
-        # names, the struct of header and counts, positions' count and offset, velocities'
-        # likewise): split joint states alternate between layouts
-        self._layouts: dict[int, tuple[bytes, tuple[str, ...], struct.Struct, int, int, int,
-                                       int]] = {}
+        # (the bytes from the stamp's end to the positions' count, the names, the struct
+        # of header and counts, positions' count and offset, velocities' likewise)
+        self._layouts = _Layouts()
 
     def __call__(self, buf: bytes | memoryview) -> JointStateSample:
         """Decode one message.
@@ -117,16 +145,15 @@ class JointStateDecoder:
         Raises:
             CdrError: malformed, truncated, or not little-endian.
         """
-        layout = self._layouts.get(len(buf))
+        layout = self._layouts.find(buf)
         if layout is not None:
-            middle, names, fixed, positions, at, velocities, vat = layout
-            if buf[12:12 + len(middle)] == middle:
-                head, sec, nanosec, n, m = fixed.unpack_from(buf)
-                if head in _HEADERS and n == positions and m == velocities:
-                    return JointStateSample(
-                        sec * 1_000_000_000 + nanosec, names,
-                        np.frombuffer(buf, _F8, n, at) if n else _EMPTY,
-                        np.frombuffer(buf, _F8, m, vat) if m else None)
+            _, names, fixed, positions, at, velocities, vat = layout
+            head, sec, nanosec, n, m = fixed.unpack_from(buf)
+            if head in _HEADERS and n == positions and m == velocities:
+                return JointStateSample(
+                    sec * 1_000_000_000 + nanosec, names,
+                    np.frombuffer(buf, _F8, n, at) if n else _EMPTY,
+                    np.frombuffer(buf, _F8, m, vat) if m else None)
         _check(buf)
         try:
             stamp, _, pos = _header(buf)
@@ -154,11 +181,11 @@ class JointStateDecoder:
         except struct.error as err:
             raise CdrError(f'truncated JointState: {err}') from err
         n, m = len(position), len(velocity)
-        self._layouts[len(buf)] = (
+        self._layouts.remember(len(buf), (
             bytes(buf[12:position_count]), names,
             struct.Struct(f'<4siI{position_count - 12}xI{velocity_count - position_count - 4}xI'),
             n, _align(position_count + 4, 8) if n else 0,
-            m, _align(velocity_count + 4, 8) if m else 0)
+            m, _align(velocity_count + 4, 8) if m else 0))
         return JointStateSample(stamp, names, position, velocity if m else None)
 
 
@@ -208,8 +235,8 @@ class WrenchDecoder:
     """
 
     def __init__(self) -> None:
-        # message length -> (the frame's bytes, the frame, the struct of header and wrench)
-        self._layouts: dict[int, tuple[bytes, str, struct.Struct]] = {}
+        # (the frame's bytes, the frame, the struct of header and wrench)
+        self._layouts = _Layouts()
 
     def __call__(self, buf: bytes | memoryview) -> WrenchSample:
         """Decode one message.
@@ -217,20 +244,18 @@ class WrenchDecoder:
         Raises:
             CdrError: malformed, truncated, or not little-endian.
         """
-        layout = self._layouts.get(len(buf))
+        layout = self._layouts.find(buf)
         if layout is not None:
-            middle, frame, fixed = layout
-            if buf[12:12 + len(middle)] == middle:
-                head, sec, nanosec, *values = fixed.unpack_from(buf)
-                if head in _HEADERS:
-                    both = np.array(values)
-                    return WrenchSample(sec * 1_000_000_000 + nanosec, frame, both[:3],
-                                        both[3:])
+            _, frame, fixed = layout
+            head, sec, nanosec, *values = fixed.unpack_from(buf)
+            if head in _HEADERS:
+                both = np.array(values)
+                return WrenchSample(sec * 1_000_000_000 + nanosec, frame, both[:3], both[3:])
         sample = decode_wrench_stamped(buf)
         _, end = _string(buf, 12)
         values_at = _align(end, 8)
-        self._layouts[len(buf)] = (bytes(buf[12:end]), sample.frame,
-                                   struct.Struct(f'<4siI{values_at - 12}x6d'))
+        self._layouts.remember(len(buf), (bytes(buf[12:end]), sample.frame,
+                                          struct.Struct(f'<4siI{values_at - 12}x6d')))
         return sample
 
 
@@ -241,9 +266,8 @@ class OdometryDecoder:
     """
 
     def __init__(self) -> None:
-        # message length -> (frame's and child's bytes, frame, child, struct of header,
-        # pose and twist)
-        self._layouts: dict[int, tuple[bytes, str, str, struct.Struct]] = {}
+        # (frame's and child's bytes, frame, child, struct of header, pose and twist)
+        self._layouts = _Layouts()
 
     def __call__(self, buf: bytes | memoryview) -> OdometrySample:
         """Decode one message.
@@ -251,22 +275,20 @@ class OdometryDecoder:
         Raises:
             CdrError: malformed, truncated, or not little-endian.
         """
-        layout = self._layouts.get(len(buf))
+        layout = self._layouts.find(buf)
         if layout is not None:
-            middle, frame, child, fixed = layout
-            if buf[12:12 + len(middle)] == middle:
-                head, sec, nanosec, *numbers = fixed.unpack_from(buf)
-                if head in _HEADERS:
-                    values = np.array(numbers)
-                    return OdometrySample(sec * 1_000_000_000 + nanosec, values[:3],
-                                          values[3:7], values[7:10], values[10:], frame,
-                                          child)
+            _, frame, child, fixed = layout
+            head, sec, nanosec, *numbers = fixed.unpack_from(buf)
+            if head in _HEADERS:
+                values = np.array(numbers)
+                return OdometrySample(sec * 1_000_000_000 + nanosec, values[:3], values[3:7],
+                                      values[7:10], values[10:], frame, child)
         sample, frame, child = decode_odometry(buf)
         _, pos = _string(buf, 12)
         _, pos = _string(buf, pos)
         pose_at = _align(pos, 8)
-        self._layouts[len(buf)] = (bytes(buf[12:pos]), frame, child,
-                                   struct.Struct(f'<4siI{pose_at - 12}x7d288x6d'))
+        self._layouts.remember(len(buf), (bytes(buf[12:pos]), frame, child,
+                                          struct.Struct(f'<4siI{pose_at - 12}x7d288x6d')))
         return sample
 
 
