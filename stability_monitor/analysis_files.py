@@ -10,12 +10,14 @@ the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.cl
 cores the files are written while the next batches are measured: each batch goes through
 a pipe (pickled; :class:`.child.Child`), sent by a thread so that the analysis does not
 wait for the child, and the child sends back what :meth:`~AnalysisFiles.close` returns or
-the error that stopped it; this process then draws the figure from the child's figure
-data (so the child needs no matplotlib, and this one imports it while the child
-finishes). With :attr:`FilesSpec.finish_rows` the batches come as the
-session measured them (:class:`~.core.monitor.DetachedRows`, about 2 kB a row) and the
-child's own monitor computes them (the staged rows, then the criteria): that work moves
-to the second core, which writing the files alone left half idle.
+the error that stopped it. The figure is drawn by the child when it has been ahead of
+the analysis (it imported matplotlib while it would have waited for a batch), else by
+this process from the child's figure data (importing matplotlib while the child
+finishes): :attr:`FilesSpec.figure_in_child`. With :attr:`FilesSpec.finish_rows` the
+batches come as the session measured them (:class:`~.core.monitor.DetachedRows`, about
+2 kB a row) and the child's own monitor computes them (the staged rows, then the
+criteria): that work moves to the second core, which writing the files alone left half
+idle.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ class FilesSummary:
         events_csv: Path of ``events.csv`` (None until written).
         problems: How many rows each diagnostic flags (:func:`.diagnostics.summarize`).
         figure: The figure's data, when :meth:`AnalysisFiles.close` left the drawing to
-            the caller (the files process does: :class:`FilesProcess` draws it).
+            the caller (the files process may: :class:`FilesProcess` then draws it).
     """
 
     rows: int = 0
@@ -95,6 +97,12 @@ class FilesSpec:
         title: The figure's title.
         finish_rows: The batches come detached (:meth:`.StabilityMonitor.detach`): a
             monitor made here from ``urdf`` and ``params`` computes them.
+        figure_in_child: Which process of a :class:`FilesProcess` draws the figure. None:
+            the files process once it has waited for a batch (it is then ahead of the
+            analysis: it imports matplotlib while it would wait, and the analysis has
+            nothing to draw at its end), else the analysis's process (which imports
+            matplotlib while the files process finishes). True / False: the files
+            process / the analysis's.
     """
 
     out_dir: Path
@@ -106,6 +114,7 @@ class FilesSpec:
     write_plot: bool = True
     title: str = ''
     finish_rows: bool = False
+    figure_in_child: bool | None = None
 
     @property
     def contacts(self) -> tuple[str, ...]:
@@ -266,8 +275,8 @@ def load_kernels() -> None:
     The kernels' types do not depend on the robot: the stock humanoid's monitor loads them
     all, and any robot's monitor is then made in milliseconds (make's warm-up compiles
     them so once at install). The files process does this before its spec comes, while
-    the analysis starts. Not matplotlib: the analysis's process draws the figure
-    (:class:`FilesProcess`), and imports it while the files process finishes.
+    the analysis starts. Not matplotlib: it is imported when this process has time for it,
+    or by the analysis's process (:attr:`FilesSpec.figure_in_child`).
     """
     from .core import RobotModel, StabilityMonitor, load_params
     from .io import output_bag, writer  # noqa: F401
@@ -287,8 +296,12 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         load_kernels()
     files: AnalysisFiles | None = None
     error = ''
+    draw = may_draw = False  # the figure, here
     try:
-        files = AnalysisFiles(inbox.recv())
+        spec = inbox.recv()
+        files = AnalysisFiles(spec)
+        draw = spec.write_plot and spec.figure_in_child is True
+        may_draw = spec.write_plot and spec.figure_in_child is None
     except EOFError:
         return
     except Exception as err:
@@ -308,11 +321,15 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
                 except Exception as err:
                     error = _describe(err)
                     files.abort()
+                if may_draw and not draw and not error and not inbox.poll():
+                    # Nothing waits: this process is ahead of the analysis.
+                    from . import plot  # noqa: F401 - matplotlib, in the time it would wait
+                    draw = True
             continue
         result: Any = None
         if files is not None and not error:
             try:
-                result = files.close(draw=False) if kind == 'close' else files.abort()
+                result = files.close(draw=draw) if kind == 'close' else files.abort()
             except Exception as err:
                 error = _describe(err)
         outbox.send(('error', error) if error else ('done', result))
@@ -367,7 +384,7 @@ class FilesProcess:
         self._queue.put(('add', rows, log_times))
 
     def close(self) -> FilesSummary:
-        """Finish the files in the child, then draw the figure here; the summary."""
+        """Finish the files in the child (and draw the figure here if it did not)."""
         summary: FilesSummary = self._finish(('close',))
         draw_figure(summary, self._spec)
         return summary
@@ -380,7 +397,7 @@ class FilesProcess:
     def _finish(self, message: tuple[Any, ...]) -> Any:
         value = None
         self._queue.put(message)
-        if message[0] == 'close' and self._spec.write_plot:
+        if message[0] == 'close' and self._spec.write_plot and not self._spec.figure_in_child:
             from . import plot  # noqa: F401 - matplotlib, while the child finishes
         self._sender.join()
         try:

@@ -228,6 +228,39 @@ def test_a_dead_files_process_is_an_error(standing_bag: Path, tmp_path: Path,
                 batch_size=50)
 
 
+@pytest.mark.parametrize('figure_in_child', [True, False, None])
+def test_the_figure_is_the_same_whichever_process_draws_it(
+        standing_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        figure_in_child: bool | None) -> None:
+    """The files process draws the figure (asked, or having waited for a batch) or hands
+    its data to the analysis's process: the same PNG as written in one process."""
+    import functools
+
+    from stability_monitor import analysis_files
+    from stability_monitor import analyze as analyze_module
+
+    params = load_params(PARAMS)
+    here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
+                   batch_size=64)
+    monkeypatch.setattr(analyze_module, 'FilesSpec', functools.partial(
+        analysis_files.FilesSpec, figure_in_child=figure_in_child))
+    handed_over = []
+    draw = analysis_files.draw_figure
+
+    def draw_here(summary: analysis_files.FilesSummary, spec: analysis_files.FilesSpec
+                  ) -> None:
+        handed_over.append(summary.figure is not None)
+        draw(summary, spec)
+    monkeypatch.setattr(analysis_files, 'draw_figure', draw_here)
+    child = analyze(standing_bag, params, out_dir=tmp_path / 'child', files_process=True,
+                    batch_size=64)
+    assert child.plot is not None
+    assert here.plot is not None
+    assert child.plot.read_bytes() == here.plot.read_bytes()
+    if figure_in_child is not None:
+        assert handed_over == [not figure_in_child]
+
+
 def test_a_script_without_a_main_guard_can_analyze(standing_bag: Path, tmp_path: Path) -> None:
     """The files' process is a fresh interpreter, not multiprocessing's spawn (which would
     run this script again in the child)."""
