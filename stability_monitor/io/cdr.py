@@ -13,9 +13,9 @@ sequences are ``uint32`` count + elements.
 A stream repeats its layout: the same frame names (and joint names), so the same bytes
 between the stamp and the numbers, at the same offsets. The decoders of a stream
 (:class:`WrenchDecoder`, :class:`OdometryDecoder`, :class:`JointStateDecoder`) remember
-the last layout of each message length: a message of that length whose bytes from the
-stamp to the numbers are the remembered ones is read by one ``struct`` call at the
-remembered offsets (the same values as the field-by-field reading, which every other
+the layouts they have seen, a few per message length: a message of that length whose
+bytes from the stamp to the numbers are a remembered layout's is read by one ``struct``
+call at its offsets (the same values as the field-by-field reading, which every other
 message takes and which then remembers its layout).
 """
 
