@@ -374,3 +374,52 @@ def test_duplicate_and_irregular_stamps(robot: RobotModel, monitor: StabilityMon
     v[:6] = 0.0
     exact = evaluate(monitor, int(stamps[-1]), q, v, accel, [None, None], [True, True])
     assert np.allclose(last.hgdot, exact.hgdot, rtol=1e-6, atol=1e-6)
+
+
+def _talos_urdf() -> str | None:
+    import sys
+    from pathlib import Path
+
+    for entry in map(Path, sys.path):
+        urdf = (entry / 'cmeel.prefix/share/example-robot-data/robots/talos_data/robots/'
+                'talos_full_v2.urdf')
+        if urdf.is_file():
+            return str(urdf)
+    return None
+
+
+@pytest.mark.parametrize('robot_name', ['project humanoid', 'talos'])
+def test_fixed_frame_motion_keeps_the_frame_at_rest(robot_name: str) -> None:
+    """The base motion that keeps a sole at rest (one kinematics pass, the base at rest):
+    the sole's twist and spatial acceleration vanish in it, and it equals the solution of
+    ``J v = 0``, ``J a + Jdot v = 0`` by the frame Jacobian, for random configurations,
+    joint rates and accelerations."""
+    from stability_monitor.core.base_state import fixed_frame_motion
+
+    if robot_name == 'talos':
+        urdf = _talos_urdf()
+        if urdf is None:
+            pytest.skip('example-robot-data is not installed')
+        robot = RobotModel(urdf)
+    else:
+        robot = RobotModel(URDF)
+    frames = ('left_sole_link', 'right_sole_link')
+    model = robot.model
+    assert all(model.existFrame(frame) for frame in frames)
+    data = model.createData()
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        q = pin.randomConfiguration(model, -np.ones(model.nq) * 3, np.ones(model.nq) * 3)
+        qd = rng.normal(0.0, 2.0, model.nv - 6)
+        qdd = rng.normal(0.0, 20.0, model.nv - 6)
+        frame = frames[trial % 2]
+        fid = model.getFrameId(frame)
+        v, a = fixed_frame_motion(model, data, q, qd, qdd, fid)
+        check = model.createData()
+        pin.forwardKinematics(model, check, q, v, a)
+        local = pin.ReferenceFrame.LOCAL
+        assert np.abs(pin.getFrameVelocity(model, check, fid, local).vector).max() < 1e-9
+        assert np.abs(pin.getFrameAcceleration(model, check, fid, local).vector).max() < 1e-7
+        v_ref, a_ref = frame_fixed_motion(robot, q, qd, qdd, frame)
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-9 * (1 + np.abs(v_ref).max()))
+        np.testing.assert_allclose(a, a_ref, rtol=0, atol=1e-9 * (1 + np.abs(a_ref).max()))

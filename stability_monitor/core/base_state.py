@@ -132,11 +132,18 @@ def fixed_frame_motion(model: pin.Model, data: pin.Data, q: np.ndarray,
                        frame_id: int) -> tuple[np.ndarray, np.ndarray]:
     """Base twist and acceleration that keep ``frame_id`` at rest, given the joint motion.
 
-    With the frame's twist ``nu_f = Ad(fMb) v_b + nu_j`` (``nu_j``: its twist from the
-    joint rates alone, base at rest) and spatial acceleration
-    ``alpha_f = Ad(fMb) a_b + alpha_0`` (``alpha_0``: with ``a_b = 0``), setting both to
-    zero gives ``v_b = -bMf · nu_j`` and ``a_b = -bMf · alpha_0`` (Pinocchio's base
-    ``v``, ``a`` are the body twist and its derivative in the base frame).
+    Spatial vectors in the frame ``f`` (Pinocchio's LOCAL), ``b`` the base (root joint)
+    frame, ``X = Ad(fMb)``. The frame's twist is ``nu_f = X v_b + nu_r``, with ``nu_r``
+    its twist from the joint rates alone (base at rest). Differentiating, with
+    ``d/dt X = -nu_r x X`` (the base as seen from the frame turns with ``-nu_r``), its
+    spatial acceleration is ``alpha_f = X a_b + (X v_b) x nu_r + c_r``, where ``c_r`` is
+    its acceleration from the joint motion alone (base at rest, ``v_b = a_b = 0``). At rest:
+    ``nu_f = 0`` gives ``X v_b = -nu_r``, so ``(X v_b) x nu_r = -nu_r x nu_r = 0``, and
+    ``alpha_f = 0`` gives ``X a_b = -c_r``. So one kinematics pass with the base at rest
+    gives both: ``v_b = -bMf · nu_r``, ``a_b = -bMf · c_r`` (Pinocchio's base ``v``, ``a``
+    are the body twist and its derivative in the base frame). Tested: the frame's twist
+    and acceleration in the returned motion vanish, for random configurations and
+    motions of the project humanoid and Talos.
 
     Returns:
         ``(v, a)``, full Pinocchio velocity and acceleration vectors.
@@ -145,13 +152,12 @@ def fixed_frame_motion(model: pin.Model, data: pin.Data, q: np.ndarray,
     v[6:] = joint_velocity
     a = np.zeros(model.nv)
     a[6:] = joint_acceleration
-    pin.forwardKinematics(model, data, q, v)
-    frame_in_base = data.oMi[1].actInv(pin.updateFramePlacement(model, data, frame_id))
-    nu_j = pin.getFrameVelocity(model, data, frame_id, _LOCAL)
-    v[:6] = -frame_in_base.act(nu_j).vector
     pin.forwardKinematics(model, data, q, v, a)
-    alpha_0 = pin.getFrameAcceleration(model, data, frame_id, _LOCAL)
-    a[:6] = -frame_in_base.act(alpha_0).vector
+    frame_in_base = data.oMi[1].actInv(pin.updateFramePlacement(model, data, frame_id))
+    nu_r = pin.getFrameVelocity(model, data, frame_id, _LOCAL)
+    c_r = pin.getFrameAcceleration(model, data, frame_id, _LOCAL)
+    v[:6] = -frame_in_base.act(nu_r).vector
+    a[:6] = -frame_in_base.act(c_r).vector
     return v, a
 
 
