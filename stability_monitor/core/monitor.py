@@ -776,11 +776,16 @@ class StabilityMonitor:
 
         The FRI point is where the ground reaction would have to act for the stance foot
         to stay at rest (FRI paper Eq. 6-8: the tangential moment, about F, of gravity and
-        inertia of every segment but the foot, plus the foot's weight, vanishes). For the
-        motion reconstructed with the foot at rest (:func:`.fixed_frame_motion`) the foot
-        has no acceleration and no Hdot, so that sum over all segments *is* the total one,
-        and F is the ZMP of the reconstructed motion: the ground point of the wrench
-        ``(m (a'_G - g_vec), Hdot'_G)`` about the CoM.
+        inertia of every segment but the foot, plus the foot's weight, vanishes), taken, as
+        PHYSICS.md defines it, for the motion the measured *joint* motion would give with
+        the foot held fixed (:func:`.fixed_frame_motion`), not for the measured body
+        motion (with which it would differ from the CoP by the foot's own inertia only).
+        In that motion the foot has no acceleration and no Hdot, so the sum over the
+        segments but the foot *is* the total one, and F is the ZMP of the reconstructed
+        motion: the ground point of the wrench ``(m (a'_G - g_vec), Hdot'_G)`` about the
+        CoM. (An outside check: while the foot really rotates, this differs from Eq. 8-10
+        with the measured segment accelerations by centimetres to decimetres; at rest or
+        sliding without rotating, by round-off.)
         """
         data = self.fixed_data
         v, a = fixed_frame_motion(self.model, data, q, joint_velocity, joint_acceleration,
