@@ -154,9 +154,7 @@ class AnalysisFiles:
         self.columns = csv_columns(spec.contacts)
         self.csv = CsvWriter(spec.out_dir / 'stability.csv', self.columns, spec.contacts)
         self.figure = None
-        if spec.write_plot:
-            from . import plot  # noqa: F401 - matplotlib now, while the analysis starts
-
+        if spec.write_plot:  # matplotlib when the figure is drawn (draw_figure)
             self.figure = FigureData(spec.contacts, self.columns, spec.expected_rows)
         self.summary = FilesSummary(min_margins={p.name: None for p in POINTS})
         self.detector = EventDetector(spec.params.events, spec.contacts,
