@@ -96,3 +96,27 @@ def test_chunks_hold_their_messages_in_time_order_per_topic(tmp_path: Path) -> N
         assert times == sorted(times)
         assert summary.statistics.message_start_time == 5
         assert summary.statistics.message_end_time == max(times)
+
+
+def test_an_error_writing_a_chunk_is_raised_to_the_caller(tmp_path: Path) -> None:
+    """The chunks are compressed and written by a thread: a write that fails there (a
+    full disk) is raised by the next write or by the exit, not lost."""
+    encoder = StampedEncoder('world')
+    times = np.arange(2000, dtype=np.int64)
+    data = encoder.records(times, np.zeros((2000, 3)))
+
+    class FullDisk:
+        def __init__(self, stream: object) -> None:
+            self.stream = stream
+
+        def write(self, data: bytes) -> int:
+            raise OSError(28, 'No space left on device')
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(self.stream, name)
+
+    with (pytest.raises(OSError, match='No space left'),  # noqa: PT012 - by a write or the exit
+          McapWriter(tmp_path / 'out.mcap', chunk_size=2000) as writer):
+        writer._stream = FullDisk(writer._stream)
+        for k in range(0, 2000, 100):
+            writer.write_many('/a', POINT, times[k:k + 100], data[k:k + 100])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,11 @@ class McapWriter:
         chunk_size: Bytes of records after which a chunk is compressed and written.
         latched: Topics recorded as latched (transient local).
         metadata: Write ``metadata.yaml`` (false: a lone MCAP file, as Foxglove reads).
+
+    A full chunk is compressed and written by a thread while the next one fills (zstd and
+    the file's writes release the GIL: on two cores the compression takes time the
+    caller does not wait for; the bytes are the same). At most one chunk is in flight;
+    an error writing it is raised by the next write or by the exit.
     """
 
     def __init__(self, path: Path, *, chunk_size: int = 1024 * 1024,
@@ -186,6 +192,8 @@ class McapWriter:
         self._stream: Any = None
         self._compress: Any = None
         self._chunk = _Chunk()
+        self._worker: ThreadPoolExecutor | None = None
+        self._in_flight: Future[None] | None = None
         self._channels: dict[str, int] = {}
         self._channel_records: list[bytes] = []
         self._schemas: dict[str, int] = {}
@@ -203,6 +211,7 @@ class McapWriter:
         # Level 1: half the time of the default level 3 on the output topics' chunks
         # (1.8 against 3.2 ns a byte), for a file 2 % larger (ratio 3.57 against 3.65).
         self._compress = zstandard.ZstdCompressor(level=1).compress
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='mcap-chunks')
         self._stream = self.path.open('wb')
         self._stream.write(MAGIC + _record(HEADER, _string('ros2')
                                             + _string('stability_monitor')))
@@ -272,10 +281,22 @@ class McapWriter:
             self._write_chunk()
 
     def _write_chunk(self) -> None:
-        """Compress the chunk being filled, write it and its message indexes."""
+        """Hand the chunk being filled to the thread (after the one before it)."""
         chunk, self._chunk = self._chunk, _Chunk()
+        self._wait()
         if not chunk.messages:
             return
+        assert self._worker is not None, 'McapWriter is used as a context manager'
+        self._in_flight = self._worker.submit(self._compress_and_write, chunk)
+
+    def _wait(self) -> None:
+        """Wait for the chunk in flight (its error, if any, is raised here)."""
+        in_flight, self._in_flight = self._in_flight, None
+        if in_flight is not None:
+            in_flight.result()
+
+    def _compress_and_write(self, chunk: _Chunk) -> None:
+        """Compress a chunk, write it and its message indexes (in the thread)."""
         data = b''.join(chunk.parts)
         compressed = self._compress(data)
         stream = self._stream
@@ -307,6 +328,8 @@ class McapWriter:
         try:
             self._finish()
         finally:
+            if self._worker is not None:
+                self._worker.shutdown(wait=True)
             self._stream.close()
         if self.metadata:
             self._write_metadata()
@@ -314,6 +337,7 @@ class McapWriter:
     def _finish(self) -> None:
         """The last chunk, the data end, the summary (as the ``mcap`` library writes it)."""
         self._write_chunk()
+        self._wait()
         stream = self._stream
         stream.write(_record(DATA_END, struct.pack('<I', 0)))
         summary_start = stream.tell()
