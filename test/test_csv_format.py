@@ -152,3 +152,31 @@ def test_the_writer_writes_the_header_blocks_and_integer_level(tmp_path) -> None
     assert lines[1] == f'0.000000000,l,{python_field(-1.0)},2'
     assert lines[2] == f'0.001000000,,{python_field(rows[1, 0])},2'
     assert lines[-1] == f'4.999000000,,{python_field(1.0)},2'
+
+
+def test_the_writer_raises_an_error_of_its_thread(tmp_path) -> None:
+    """The rows are formatted and written by a thread: a write that fails there (a full
+    disk) is raised by the next write or by close, not lost; the arrays handed over may
+    be reused at once."""
+    writer = CsvWriter(tmp_path / 'stability.csv', ('t', 'contacts', 'x'), ('l',))
+    stamps, active, rows = np.arange(3), np.ones((3, 1), dtype=bool), np.ones((3, 1))
+    writer.write(stamps, active, rows)
+    rows[:] = 7.0  # after the hand-over: not in the file
+    writer.close()
+    assert (tmp_path / 'stability.csv').read_text().splitlines()[1:] == [
+        f'0.00000000{k},l,1' for k in range(3)]
+
+    class FullDisk:
+        def write(self, data: bytes) -> int:
+            raise OSError(28, 'No space left on device')
+
+        def close(self) -> None:
+            pass
+
+    writer = CsvWriter(tmp_path / 'other.csv', ('t', 'contacts', 'x'), ('l',))
+    writer._stream.close()
+    writer._stream = FullDisk()
+    writer.write(stamps, active, rows)
+    with pytest.raises(OSError, match='No space left'):  # the first batch's error
+        writer.write(stamps, active, rows)
+    writer.close()

@@ -134,7 +134,7 @@ def _put_number(out: np.ndarray, pos: int, x: float) -> int:
     return _put_int(out, pos + 2, abs(e), 2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # CsvWriter formats in a thread
 def format_rows(stamps: np.ndarray, labels: np.ndarray, label_bytes: np.ndarray,
                 label_starts: np.ndarray, values: np.ndarray, out: np.ndarray
                 ) -> tuple[int, int]:

@@ -6,6 +6,7 @@ The columns of :data:`~stability_monitor.quantities.QUANTITIES`, in order (SPEC.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,9 @@ def contact_labels(active: np.ndarray, contact_names: Sequence[str]) -> list[str
 class CsvWriter:
     """Write ``stability.csv`` batch by batch; undefined values are empty fields.
 
-    The numbers as ``'%.9g' % x`` writes them, by the compiled :mod:`.csv_format`.
+    The numbers as ``'%.9g' % x`` writes them, by the compiled :mod:`.csv_format`, in a
+    thread while the caller goes on (the kernel releases the GIL); one batch in flight,
+    an error writing it raised by the next write or by :meth:`close`.
 
     Args:
         path: The file (written from its header on).
@@ -57,20 +60,39 @@ class CsvWriter:
         self._formatter = RowFormatter(contact_names, len(columns) - 2)
         self._stream = path.open('wb')
         self._stream.write((','.join(columns) + '\n').encode())
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='csv-rows')
+        self._in_flight: Future[None] | None = None
 
     def write(self, stamps: np.ndarray, active: np.ndarray, rows: np.ndarray) -> None:
-        """Append rows: header stamps [ns] (n,), active contacts (n, contacts), numbers."""
+        """Append rows: header stamps [ns] (n,), active contacts (n, contacts), numbers.
+
+        The arrays are copied: the caller may reuse them at once.
+        """
+        rows = np.array(rows, dtype=float)
         if self._level is not None and len(rows):
-            rows = rows.copy()
             rows[:, self._level] = np.trunc(rows[:, self._level])  # an integer code
+        stamps, active = np.array(stamps), np.array(active)
+        self._wait()
+        self._in_flight = self._worker.submit(self._write_rows, stamps, active, rows)
+
+    def _write_rows(self, stamps: np.ndarray, active: np.ndarray, rows: np.ndarray) -> None:
         for start in range(0, len(rows), _BLOCK):
             block = slice(start, start + _BLOCK)
             self._stream.write(self._formatter.format(stamps[block], active[block],
                                                       rows[block]))
 
+    def _wait(self) -> None:
+        in_flight, self._in_flight = self._in_flight, None
+        if in_flight is not None:
+            in_flight.result()
+
     def close(self) -> None:
-        """Close the file."""
-        self._stream.close()
+        """Write what is in flight and close the file."""
+        try:
+            self._wait()
+        finally:
+            self._worker.shutdown(wait=True)
+            self._stream.close()
 
 
 class ResultTable:
