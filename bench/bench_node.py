@@ -162,12 +162,12 @@ def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
             frames: tuple[str, str], *, joints_first: bool = False,
             tree: Path | None = None) -> dict[str, float]:
     """One run of a node (``tree``: the monitor from that tree of the project)."""
-    env = dict(os.environ)
-    if tree is not None:  # PYTHONSAFEPATH: not the working directory's tree first
+    # PYTHONSAFEPATH: `-m` would put the working directory's tree first on sys.path;
+    # without PYTHONPATH the monitor is this tree's (installed editable).
+    env = {**os.environ, 'PYTHONSAFEPATH': '1'}
+    if tree is not None:
         env['PYTHONPATH'] = str(tree)
-        env['PYTHONSAFEPATH'] = '1'
     if kind == 'monitor':
-        env['PYTHONSAFEPATH'] = '1'  # this tree's, installed editable, from any directory
         args = [sys.executable, '-m', 'stability_monitor.ros.node', '--ros-args',
                 '--params-file', str(params)]
         output, output_type = '/stability_monitor/support_polygon', PolygonStamped

@@ -231,14 +231,14 @@ class RowFormatter:
     def format(self, stamps: np.ndarray, active: np.ndarray, values: np.ndarray) -> bytes:
         """The lines of a block: stamps [ns] (n,), active contacts (n, contacts), values."""
         n = len(values)
+        stamps = np.asarray(stamps)
         if (values.shape != (n, self.columns) or active.shape != (n, len(self.contacts))
-                or np.shape(stamps) != (n,)):
+                or stamps.shape != (n,)):
             raise ValueError(f'rows of shape {values.shape}, active contacts of shape '
-                             f'{active.shape} and stamps of shape {np.shape(stamps)} for '
+                             f'{active.shape} and stamps of shape {stamps.shape} for '
                              f'{self.columns} columns and {len(self.contacts)} contacts')
-        if not np.issubdtype(np.asarray(stamps).dtype, np.integer):
-            raise ValueError(f'stamps of type {np.asarray(stamps).dtype}: integer '
-                             f'nanoseconds expected')
+        if not np.issubdtype(stamps.dtype, np.integer):
+            raise ValueError(f'stamps of type {stamps.dtype}: integer nanoseconds expected')
         stamps = np.ascontiguousarray(stamps, dtype=np.int64)
         labels = self._label_indices(active)
         values = np.ascontiguousarray(values, dtype=np.float64)

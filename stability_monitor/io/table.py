@@ -6,7 +6,6 @@ The columns of :data:`~stability_monitor.quantities.QUANTITIES`, in order (SPEC.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ import numpy as np
 from ..core.criteria import Criteria
 from ..core.events import Event, format_stamp
 from ..quantities import QUANTITIES, Quantity, values
+from .background import InOrder
 from .csv_format import RowFormatter
 
 
@@ -60,8 +60,7 @@ class CsvWriter:
         self._formatter = RowFormatter(contact_names, len(columns) - 2)
         self._stream = path.open('wb')
         self._stream.write((','.join(columns) + '\n').encode())
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='csv-rows')
-        self._in_flight: Future[None] | None = None
+        self._thread = InOrder('csv-rows')
 
     def write(self, stamps: np.ndarray, active: np.ndarray, rows: np.ndarray) -> None:
         """Append rows: header stamps [ns] (n,), active contacts (n, contacts), numbers.
@@ -72,8 +71,7 @@ class CsvWriter:
         if self._level is not None and len(rows):
             rows[:, self._level] = np.trunc(rows[:, self._level])  # an integer code
         stamps, active = np.array(stamps), np.array(active)
-        self._wait()
-        self._in_flight = self._worker.submit(self._write_rows, stamps, active, rows)
+        self._thread.submit(self._write_rows, stamps, active, rows)
 
     def _write_rows(self, stamps: np.ndarray, active: np.ndarray, rows: np.ndarray) -> None:
         for start in range(0, len(rows), _BLOCK):
@@ -81,17 +79,11 @@ class CsvWriter:
             self._stream.write(self._formatter.format(stamps[block], active[block],
                                                       rows[block]))
 
-    def _wait(self) -> None:
-        in_flight, self._in_flight = self._in_flight, None
-        if in_flight is not None:
-            in_flight.result()
-
     def close(self) -> None:
         """Write what is in flight and close the file."""
         try:
-            self._wait()
+            self._thread.close()
         finally:
-            self._worker.shutdown(wait=True)
             self._stream.close()
 
 

@@ -12,12 +12,12 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .background import InOrder
 from .decode import typestore
 from .mcap_format import (
     ATTACHMENT_INDEX,
@@ -192,8 +192,7 @@ class McapWriter:
         self._stream: Any = None
         self._compress: Any = None
         self._chunk = _Chunk()
-        self._worker: ThreadPoolExecutor | None = None
-        self._in_flight: Future[None] | None = None
+        self._thread: InOrder | None = None
         self._channels: dict[str, int] = {}
         self._channel_records: list[bytes] = []
         self._schemas: dict[str, int] = {}
@@ -211,7 +210,7 @@ class McapWriter:
         # Level 1: half the time of the default level 3 on the output topics' chunks
         # (1.8 against 3.2 ns a byte), for a file 2 % larger (ratio 3.57 against 3.65).
         self._compress = zstandard.ZstdCompressor(level=1).compress
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='mcap-chunks')
+        self._thread = InOrder('mcap-chunks')
         self._stream = self.path.open('wb')
         self._stream.write(MAGIC + _record(HEADER, _string('ros2')
                                             + _string('stability_monitor')))
@@ -283,17 +282,9 @@ class McapWriter:
     def _write_chunk(self) -> None:
         """Hand the chunk being filled to the thread (after the one before it)."""
         chunk, self._chunk = self._chunk, _Chunk()
-        self._wait()
-        if not chunk.messages:
-            return
-        assert self._worker is not None, 'McapWriter is used as a context manager'
-        self._in_flight = self._worker.submit(self._compress_and_write, chunk)
-
-    def _wait(self) -> None:
-        """Wait for the chunk in flight (its error, if any, is raised here)."""
-        in_flight, self._in_flight = self._in_flight, None
-        if in_flight is not None:
-            in_flight.result()
+        assert self._thread is not None, 'McapWriter is used as a context manager'
+        if chunk.messages:
+            self._thread.submit(self._compress_and_write, chunk)
 
     def _compress_and_write(self, chunk: _Chunk) -> None:
         """Compress a chunk, write it and its message indexes (in the thread)."""
@@ -328,8 +319,8 @@ class McapWriter:
         try:
             self._finish()
         finally:
-            if self._worker is not None:
-                self._worker.shutdown(wait=True)
+            if self._thread is not None:
+                self._thread.close()
             self._stream.close()
         if self.metadata:
             self._write_metadata()
@@ -337,7 +328,8 @@ class McapWriter:
     def _finish(self) -> None:
         """The last chunk, the data end, the summary (as the ``mcap`` library writes it)."""
         self._write_chunk()
-        self._wait()
+        assert self._thread is not None
+        self._thread.wait()
         stream = self._stream
         stream.write(_record(DATA_END, struct.pack('<I', 0)))
         summary_start = stream.tell()
