@@ -423,3 +423,55 @@ def test_fixed_frame_motion_keeps_the_frame_at_rest(robot_name: str) -> None:
         v_ref, a_ref = frame_fixed_motion(robot, q, qd, qdd, frame)
         np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-9 * (1 + np.abs(v_ref).max()))
         np.testing.assert_allclose(a, a_ref, rtol=0, atol=1e-9 * (1 + np.abs(a_ref).max()))
+
+
+@pytest.mark.parametrize('robot_name', ['project humanoid', 'talos'])
+def test_stance_fixed_rows_from_the_measured_sole_motion(robot_name: str) -> None:
+    """The stance-fixed motion the staged rows build from the sole's motion in the
+    measured motion (any base twist and acceleration) is :func:`fixed_frame_motion`'s,
+    which builds it from the base-at-rest motion: the same joint motion, a base motion
+    that keeps the sole at rest. Rows without a stance are left alone."""
+    from stability_monitor.core import kernels
+    from stability_monitor.core.base_state import fixed_frame_motion
+
+    if robot_name == 'talos':
+        urdf = _talos_urdf()
+        if urdf is None:
+            pytest.skip('example-robot-data is not installed')
+        robot = RobotModel(urdf)
+    else:
+        robot = RobotModel(URDF)
+    model = robot.model
+    frames = [model.getFrameId(name) for name in ('left_sole_link', 'right_sole_link')]
+    data, reference = model.createData(), model.createData()
+    rng = np.random.default_rng(5)
+    n = 24
+    stance = np.array([trial % 3 - 1 for trial in range(n)], dtype=np.int64)  # -1, 0, 1
+    q = np.stack([pin.randomConfiguration(model, -np.ones(model.nq) * 3,
+                                          np.ones(model.nq) * 3) for _ in range(n)])
+    v = rng.normal(0.0, 2.0, (n, model.nv))
+    a = rng.normal(0.0, 20.0, (n, model.nv))
+    placements = np.full((n, 2, 2, 4, 4), np.nan)
+    sole_motion = np.full((n, 2, 6), np.nan)
+    local = pin.ReferenceFrame.LOCAL
+    for i in range(n):
+        pin.forwardKinematics(model, data, q[i], v[i], a[i])
+        for k, fid in enumerate(frames):
+            placements[i, 1, k] = pin.updateFramePlacement(model, data, fid).homogeneous
+        if stance[i] >= 0:
+            fid = frames[stance[i]]
+            sole_motion[i, 0] = pin.getFrameVelocity(model, data, fid, local).vector
+            sole_motion[i, 1] = pin.getFrameAcceleration(model, data, fid, local).vector
+    out_v, out_a = np.full((n, model.nv), -7.0), np.full((n, model.nv), -7.0)
+    kernels.stance_fixed_rows(n, stance, q, v, a, placements, sole_motion, out_v, out_a)
+    for i in range(n):
+        if stance[i] < 0:
+            assert (out_v[i] == -7.0).all()
+            assert (out_a[i] == -7.0).all()
+            continue
+        v_ref, a_ref = fixed_frame_motion(model, reference, q[i], v[i, 6:], a[i, 6:],
+                                          frames[stance[i]])
+        np.testing.assert_allclose(out_v[i], v_ref, rtol=0,
+                                   atol=1e-10 * (1 + np.abs(v_ref).max()))
+        np.testing.assert_allclose(out_a[i], a_ref, rtol=0,
+                                   atol=1e-10 * (1 + np.abs(a_ref).max()))

@@ -1184,3 +1184,79 @@ def contact_rows(n: int, rows: np.ndarray, stamps: np.ndarray, restarts: np.ndar
                 if in_polygon[k]:
                     stance[i] = k
     return filter_stage
+
+
+@njit(cache=True)
+def _motion_to_base(rotation: np.ndarray, position: np.ndarray, m: np.ndarray,
+                    out: np.ndarray) -> None:
+    """``Ad(bMf) m``: a spatial motion ``m`` (linear, angular) in ``f`` into base axes.
+
+    ``bMf = (rotation, position)``: ``w_b = R w``, ``v_b = R v + p x w_b``.
+    """
+    for r in range(3):
+        out[3 + r] = rotation[r, 0] * m[3] + rotation[r, 1] * m[4] + rotation[r, 2] * m[5]
+        out[r] = rotation[r, 0] * m[0] + rotation[r, 1] * m[1] + rotation[r, 2] * m[2]
+    w = out[3:]
+    out[0] += position[1] * w[2] - position[2] * w[1]
+    out[1] += position[2] * w[0] - position[0] * w[2]
+    out[2] += position[0] * w[1] - position[1] * w[0]
+
+
+@njit(cache=True)
+def stance_fixed_rows(n: int, stance: np.ndarray, q: np.ndarray, v: np.ndarray,
+                      a: np.ndarray, placements: np.ndarray, sole_motion: np.ndarray,
+                      out_v: np.ndarray, out_a: np.ndarray) -> None:
+    """The motion with the stance sole held at rest, from the measured one, per row.
+
+    For the rows with a stance sole (``stance[i] = k >= 0``): ``q``, ``v``, ``a`` (n, ·)
+    Pinocchio's configuration, velocity and acceleration of the measured motion (a free
+    flyer root: ``q[:7]`` its placement, ``v[:6]``, ``a[:6]`` its body twist and its
+    derivative); ``placements[i, 1, k]`` the sole frame ``f`` in the world (4, 4);
+    ``sole_motion[i, k]`` (2, 6) its twist ``nu_f`` and spatial acceleration ``alpha_f``
+    in its own axes (Pinocchio's LOCAL) in that motion. Into ``out_v``, ``out_a``: the
+    same joint motion with the base motion that keeps ``f`` at rest.
+
+    Derivation (as :func:`.fixed_frame_motion`'s, spatial vectors in ``f``, ``X = Ad(fMb)``):
+    ``nu_f = X v_b + nu_r`` and ``alpha_f = X a_b + (X v_b) x nu_r + c_r``, where
+    ``nu_r``, ``c_r`` are the sole's motion from the joints alone (the base at rest). The
+    motion keeping the sole at rest has ``v_b' = -X^-1 nu_r = v_b - X^-1 nu_f`` and
+    ``a_b' = -X^-1 c_r = a_b - X^-1 alpha_f + X^-1((X v_b) x nu_r)``; ``X^-1`` is a Lie
+    algebra map, so the last term is ``v_b x X^-1 nu_r = v_b x (X^-1 nu_f - v_b)
+    = v_b x X^-1 nu_f``. ``X^-1 = Ad(bMf)``, ``bMf = oMb^-1 oMf``, ``oMb`` from ``q[:7]``.
+    So the sole's motion in the measured motion gives the stance-fixed base, without
+    building the base-at-rest motion. Tested against :func:`.fixed_frame_motion`.
+    """
+    base = np.empty((3, 3))
+    rotation = np.empty((3, 3))
+    position = np.empty(3)
+    nu = np.empty(6)
+    alpha = np.empty(6)
+    for i in range(n):
+        k = stance[i]
+        if k < 0:
+            continue
+        _rotation_of_quaternion(q[i, 3], q[i, 4], q[i, 5], q[i, 6], base)
+        sole = placements[i, 1, k]
+        for r in range(3):
+            position[r] = 0.0
+            for j in range(3):
+                position[r] += base[j, r] * (sole[j, 3] - q[i, j])
+                s = 0.0
+                for m in range(3):
+                    s += base[m, r] * sole[m, j]
+                rotation[r, j] = s
+        _motion_to_base(rotation, position, sole_motion[i, 0], nu)
+        _motion_to_base(rotation, position, sole_motion[i, 1], alpha)
+        out_v[i] = v[i]
+        out_a[i] = a[i]
+        vb, wb = v[i, :3], v[i, 3:6]
+        for r in range(3):
+            s, t = (r + 1) % 3, (r + 2) % 3
+            # (v_b, w_b) x (nu, w_nu) = (w_b x nu + v_b x w_nu, w_b x w_nu)
+            cross_linear = ((wb[s] * nu[t] - wb[t] * nu[s])
+                            + (vb[s] * nu[3 + t] - vb[t] * nu[3 + s]))
+            cross_angular = wb[s] * nu[3 + t] - wb[t] * nu[3 + s]
+            out_v[i, r] = v[i, r] - nu[r]
+            out_v[i, 3 + r] = v[i, 3 + r] - nu[3 + r]
+            out_a[i, r] = a[i, r] - alpha[r] + cross_linear
+            out_a[i, 3 + r] = a[i, 3 + r] - alpha[3 + r] + cross_angular

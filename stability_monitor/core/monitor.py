@@ -37,6 +37,8 @@ MAX_TORQUE = 1e5  # [N m]
 #: message and is skipped; further back, time jumped (a bag loop, a clock reset) [ns].
 MAX_REORDER_NS = 10_000_000
 
+_LOCAL = pin.ReferenceFrame.LOCAL
+
 __all__ = ['DetachedRows', 'StabilityMonitor']
 
 
@@ -83,6 +85,12 @@ class _Staged:
         self.dhg = np.zeros((n, 6))
         self.placements = np.zeros((n, 2, c, 4, 4))  # wrench frame, sole frame
         self.stance = np.zeros(n, dtype=np.int64)
+        # The FRI's reconstruction: the stance sole's twist and acceleration (LOCAL) in
+        # the measured motion, the motion with it at rest, that motion's dhg.
+        self.sole_motion = np.zeros((n, 2, 6))
+        self.fixed_v = np.zeros((n, nv))
+        self.fixed_a = np.zeros((n, nv))
+        self.fixed_dhg = np.zeros((n, 6))
 
 
 #: What :meth:`StabilityMonitor.measure` writes into a staged row: all that
@@ -238,10 +246,14 @@ class StabilityMonitor:
         compiled = (kernels.base_rows, kernels.contact_rows, kernels.measured_row,
                     kernels.contact_states, kernels.joint_vectors, kernels.odometry_values,
                     kernels.wrench_states, kernels.differentiate_step, kernels.low_pass_step,
-                    kernels.joint_angles, kernels.quaternions_of_rotations)
+                    kernels.joint_angles, kernels.quaternions_of_rotations,
+                    kernels.stance_fixed_rows)
         before = cache_misses(compiled)
         staged = _Staged(1, len(self.contacts), self.model.nq, self.model.nv)
         self._measure_staged(staged, self.new_batch(1), 0)
+        kernels.stance_fixed_rows(0, staged.stance, staged.q, staged.v, staged.a,
+                                  staged.placements, staged.sole_motion, staged.fixed_v,
+                                  staged.fixed_a)
         batch = MeasuredBatch(1, 1, 1)
         placements, wrenches = np.zeros((2, 1, 4, 4)), np.zeros((1, 6))
         flag = np.zeros(1, dtype=np.bool_)
@@ -587,11 +599,40 @@ class StabilityMonitor:
             batch.com_velocity, batch.hg, batch.dhg, batch.fri_wrench, batch.force,
             batch.torque, batch.origin, batch.contact_total, batch.plane_point,
             batch.plane_normal, batch.sole_xy, batch.sole_count, batch.single_sole)
-        for s, stance in enumerate(staged.stance[:n].tolist()):
-            if stance >= 0:
-                batch.fri_wrench[staged.rows[s]] = self._fri_wrench(
-                    staged.q[s], staged.v[s, 6:], staged.a[s, 6:],
-                    self.contacts[stance].frame_id)
+        self._fri_staged(staged, batch, n)
+
+    def _fri_staged(self, staged: _Staged, batch: MeasuredBatch, n: int) -> None:
+        """The FRI wrench of the staged rows with a stance sole (see :meth:`_fri_wrench`).
+
+        Per row, the stance sole's motion in the measured motion (a kinematics pass),
+        from it the motion with the sole at rest (:func:`.kernels.stance_fixed_rows`, for
+        all rows at once), then its centroidal pass. The CoM is the measured one (the
+        same configuration, the same computation).
+        """
+        stance = staged.stance[:n]
+        fri = np.flatnonzero(stance >= 0)
+        if not fri.size:
+            return
+        model, data = self.model, self.fixed_data
+        q, v, a, motion = staged.q, staged.v, staged.a, staged.sole_motion
+        sole_frames = self._sole_frames
+        for s, k in zip(fri.tolist(), stance[fri].tolist(), strict=True):
+            pin.forwardKinematics(model, data, q[s], v[s], a[s])
+            motion[s, 0] = pin.getFrameVelocity(model, data, sole_frames[k], _LOCAL).vector
+            motion[s, 1] = pin.getFrameAcceleration(model, data, sole_frames[k],
+                                                    _LOCAL).vector
+        fixed_v, fixed_a, dhg = staged.fixed_v, staged.fixed_a, staged.fixed_dhg
+        kernels.stance_fixed_rows(n, staged.stance, q, v, a, staged.placements, motion,
+                                  fixed_v, fixed_a)
+        for s in fri.tolist():
+            pin.computeCentroidalMomentumTimeVariation(model, data, q[s], fixed_v[s],
+                                                       fixed_a[s])
+            dhg[s] = data.dhg.vector
+        wrench = dhg[fri]
+        wrench[:, :3] += self._weight
+        rows = staged.rows[fri]
+        batch.fri_wrench[rows, :6] = wrench
+        batch.fri_wrench[rows, 6:] = staged.com[fri]
 
     def _measure_stance(self, batch: MeasuredBatch, stamp: int, dt: float, restart: int,
                         flags: int, q: np.ndarray, v: np.ndarray, use_message: bool) -> None:
