@@ -186,6 +186,8 @@ def pinocchio_alone(path: Path, params_file: Path, urdf: Path | None) -> float:
     """
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
     fri: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
+    staged_fri: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                           int]] = []
 
     def record(monitor: StabilityMonitor) -> None:
         centroidal, fri_wrench = monitor._centroidal, monitor._fri_wrench
@@ -199,8 +201,20 @@ def pinocchio_alone(path: Path, params_file: Path, urdf: Path | None) -> float:
             fri.append((q.copy(), v.copy(), a.copy(), frame))
             return fri_wrench(q, v, a, frame)
 
+        fri_staged = getattr(monitor, '_fri_staged', None)  # older trees: _fri_wrench
+
+        def record_fri_staged(staged: Any, batch: Any, n: int) -> None:
+            fri_staged(staged, batch, n)
+            for s in np.flatnonzero(staged.stance[:n] >= 0).tolist():
+                staged_fri.append((staged.q[s].copy(), staged.v[s].copy(),
+                                   staged.a[s].copy(), staged.fixed_v[s].copy(),
+                                   staged.fixed_a[s].copy(),
+                                   monitor.contacts[staged.stance[s]].frame_id))
+
         monitor._centroidal = record_row  # type: ignore[method-assign]
         monitor._fri_wrench = record_fri  # type: ignore[method-assign,assignment]
+        if fri_staged is not None:
+            monitor._fri_staged = record_fri_staged  # type: ignore[method-assign]
 
     monitor = read_and_measure(path, params_file, urdf, record).session.monitor
     model, data, fixed = monitor.model, monitor.data, monitor.fixed_data
@@ -215,6 +229,12 @@ def pinocchio_alone(path: Path, params_file: Path, urdf: Path | None) -> float:
             pin.updateFramePlacement(model, data, frame)
     for q, v, a, frame in fri:
         v_fixed, a_fixed = fixed_frame_motion(model, fixed, q, v, a, frame)
+        pin.computeCentroidalMomentumTimeVariation(model, fixed, q, v_fixed, a_fixed)
+    local = pin.ReferenceFrame.LOCAL
+    for q, v, a, v_fixed, a_fixed, frame in staged_fri:  # the staged rows' FRI
+        pin.forwardKinematics(model, fixed, q, v, a)
+        pin.getFrameVelocity(model, fixed, frame, local)
+        pin.getFrameAcceleration(model, fixed, frame, local)
         pin.computeCentroidalMomentumTimeVariation(model, fixed, q, v_fixed, a_fixed)
     return time.perf_counter() - start
 
