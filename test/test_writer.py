@@ -79,10 +79,23 @@ def test_written_messages_read_back(tmp_path: Path, chunk_size: int) -> None:
         assert bag.message_count == sum(map(len, written.values()))
     assert {t: sorted(m) for t, m in by_rosbags.items()} == {
         t: sorted(m) for t, m in written.items()}
-    info = yaml.safe_load((tmp_path / 'metadata.yaml').read_text())
+    text = (tmp_path / 'metadata.yaml').read_text()
+    info = yaml.safe_load(text)
     counts = {entry['topic_metadata']['name']: entry['message_count'] for entry in
               info['rosbag2_bagfile_information']['topics_with_message_count']}
     assert counts == {**{t: len(m) for t, m in written.items()}, '/empty': 0}
+    # Written by libyaml where PyYAML has it: the pure-Python dumper's text, byte for byte
+    # (as the channels' QoS profiles).
+    assert text == yaml.safe_dump(info, sort_keys=False)
+    profiles = info['rosbag2_bagfile_information']['topics_with_message_count']
+    with (tmp_path / 'out.mcap').open('rb') as stream:
+        summary = make_reader(stream).get_summary()
+        assert summary is not None
+        qos = {c.topic: c.metadata['offered_qos_profiles'] for c in summary.channels.values()}
+    for entry in profiles:
+        meta = entry['topic_metadata']
+        assert qos[meta['name']] == yaml.safe_dump(meta['offered_qos_profiles'],
+                                                   sort_keys=False)
 
 
 def test_chunks_hold_their_messages_in_time_order_per_topic(tmp_path: Path) -> None:
