@@ -23,6 +23,7 @@ idle.
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
 import queue
 import signal
@@ -300,6 +301,7 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         files = AnalysisFiles(spec)
         draw = spec.write_plot and spec.figure_in_child is True
         may_draw = spec.write_plot and spec.figure_in_child is None
+        gc.freeze()  # start-up's objects live to the end of this process (see analyze)
     except EOFError:
         return
     except Exception as err:

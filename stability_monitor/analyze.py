@@ -9,6 +9,7 @@ computes it (:meth:`~stability_monitor.core.StabilityMonitor.detach`) and writes
 
 from __future__ import annotations
 
+import gc
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -177,10 +178,18 @@ def _analyze(bag_path: Path, params: Params, out_dir: Path, urdf: str | None,
             session = InputSession(monitor, sink, report=report, capacity=batch_size,
                                    keep_failed_rows=True,
                                    finish=monitor.detach if detach else None)
-            for event in bag.events():
-                if not event.feed(session):
-                    problems[event.error] += 1
-            session.finish()
+            # What start-up made (modules, the model, the kernels: most objects there
+            # are) lives through the loop: out of the collector's sight, its full
+            # collections scan only what the loop made (as the node's). Given back after
+            # (a batch analyses many bags in one process).
+            gc.freeze()
+            try:
+                for event in bag.events():
+                    if not event.feed(session):
+                        problems[event.error] += 1
+                session.finish()
+            finally:
+                gc.unfreeze()
         except BaseException:
             files.abort()
             raise
