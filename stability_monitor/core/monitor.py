@@ -609,14 +609,16 @@ class StabilityMonitor:
         all rows at once), then its centroidal pass. The CoM is the measured one (the
         same configuration, the same computation).
         """
-        stance = staged.stance[:n]
-        fri = np.flatnonzero(stance >= 0)
-        if not fri.size:
+        # Lists: for the node's batches of one, far cheaper than numpy's index arrays.
+        stance = staged.stance[:n].tolist()
+        rows = [s for s, k in enumerate(stance) if k >= 0]
+        if not rows:
             return
         model, data = self.model, self.fixed_data
         q, v, a, motion = staged.q, staged.v, staged.a, staged.sole_motion
         sole_frames = self._sole_frames
-        for s, k in zip(fri.tolist(), stance[fri].tolist(), strict=True):
+        for s in rows:
+            k = stance[s]
             pin.forwardKinematics(model, data, q[s], v[s], a[s])
             motion[s, 0] = pin.getFrameVelocity(model, data, sole_frames[k], _LOCAL).vector
             motion[s, 1] = pin.getFrameAcceleration(model, data, sole_frames[k],
@@ -624,15 +626,15 @@ class StabilityMonitor:
         fixed_v, fixed_a, dhg = staged.fixed_v, staged.fixed_a, staged.fixed_dhg
         kernels.stance_fixed_rows(n, staged.stance, q, v, a, staged.placements, motion,
                                   fixed_v, fixed_a)
-        for s in fri.tolist():
+        for s in rows:
             pin.computeCentroidalMomentumTimeVariation(model, data, q[s], fixed_v[s],
                                                        fixed_a[s])
             dhg[s] = data.dhg.vector
-        wrench = dhg[fri]
+        wrench = dhg[rows]
         wrench[:, :3] += self._weight
-        rows = staged.rows[fri]
-        batch.fri_wrench[rows, :6] = wrench
-        batch.fri_wrench[rows, 6:] = staged.com[fri]
+        batch_rows = staged.rows[rows]
+        batch.fri_wrench[batch_rows, :6] = wrench
+        batch.fri_wrench[batch_rows, 6:] = staged.com[rows]
 
     def _measure_stance(self, batch: MeasuredBatch, stamp: int, dt: float, restart: int,
                         flags: int, q: np.ndarray, v: np.ndarray, use_message: bool) -> None:
