@@ -1211,10 +1211,12 @@ def stance_fixed_rows(n: int, stance: np.ndarray, q: np.ndarray, v: np.ndarray,
     For the rows with a stance sole (``stance[i] = k >= 0``): ``q``, ``v``, ``a`` (n, ·)
     Pinocchio's configuration, velocity and acceleration of the measured motion (a free
     flyer root: ``q[:7]`` its placement, ``v[:6]``, ``a[:6]`` its body twist and its
-    derivative); ``placements[i, 1, k]`` the sole frame ``f`` in the world (4, 4);
-    ``sole_motion[i, k]`` (2, 6) its twist ``nu_f`` and spatial acceleration ``alpha_f``
-    in its own axes (Pinocchio's LOCAL) in that motion. Into ``out_v``, ``out_a``: the
-    same joint motion with the base motion that keeps ``f`` at rest.
+    derivative); ``placements[i, 1, k]`` the sole frame ``f`` in the world (4, 4), for
+    ``q[i]``; ``sole_motion[i]`` (2, 6) its twist ``nu_f`` and spatial acceleration
+    ``alpha_f`` in its own axes (Pinocchio's LOCAL) from a kinematics pass with these
+    same ``q[i], v[i], a[i]``. Into ``out_v``, ``out_a``: the same joint motion with the
+    base motion that keeps ``f`` at rest. ``q[i, 3:7]`` must be a unit quaternion (the
+    base rotation is inverted by its transpose; the monitor's are normalised).
 
     Derivation (as :func:`.fixed_frame_motion`'s, spatial vectors in ``f``, ``X = Ad(fMb)``):
     ``nu_f = X v_b + nu_r`` and ``alpha_f = X a_b + (X v_b) x nu_r + c_r``, where
@@ -1224,7 +1226,11 @@ def stance_fixed_rows(n: int, stance: np.ndarray, q: np.ndarray, v: np.ndarray,
     algebra map, so the last term is ``v_b x X^-1 nu_r = v_b x (X^-1 nu_f - v_b)
     = v_b x X^-1 nu_f``. ``X^-1 = Ad(bMf)``, ``bMf = oMb^-1 oMf``, ``oMb`` from ``q[:7]``.
     So the sole's motion in the measured motion gives the stance-fixed base, without
-    building the base-at-rest motion. Tested against :func:`.fixed_frame_motion`.
+    building the base-at-rest motion; ``v_b`` and ``a_b`` cancel (the result depends on
+    the joint motion alone, as it must), up to round-off growing with the base speed
+    squared (1e-11 at 2 m/s, 6e-9 at 1000). Tested against :func:`.fixed_frame_motion`;
+    an outside review also against the frame-Jacobian solution of ``J v = 0``,
+    ``J a + Jdot v = 0`` (within 2.4e-11) and the FRI wrench against RNEA's.
     """
     base = np.empty((3, 3))
     rotation = np.empty((3, 3))
