@@ -115,6 +115,13 @@ class RobotModel:
         self._joint_set = frozenset(self.joint_names)
         self._maps: dict[tuple[str, ...], JointMap] = {}
         self._missing: dict[tuple[str, ...], frozenset[str]] = {}
+        # The last name list asked for, and its answers: a stream's decoder hands the
+        # same tuple with every message, and a tuple hashes its 44 names at every lookup.
+        # The reference held keeps its identity from being reused.
+        self._last_names: tuple[str, ...] | None = None
+        self._last_map: JointMap | None = None
+        self._last_missing_names: tuple[str, ...] | None = None
+        self._last_missing: frozenset[str] = _NONE
 
     @property
     def nq(self) -> int:
@@ -172,8 +179,11 @@ class RobotModel:
         Raises:
             InputError: a model joint is missing from ``names``.
         """
+        if names is self._last_names and self._last_map is not None:
+            return self._last_map
         cached = self._maps.get(names)
         if cached is not None:
+            self._last_names, self._last_map = names, cached
             return cached
         absent = self.missing_joints(names)
         if absent:
@@ -187,10 +197,13 @@ class RobotModel:
         if len(self._maps) >= MAX_NAME_LISTS:
             self._maps.clear()
         self._maps[names] = mapping
+        self._last_names, self._last_map = names, mapping
         return mapping
 
     def missing_joints(self, names: tuple[str, ...]) -> frozenset[str]:
         """The model joints that ``names`` lacks (cached per distinct list)."""
+        if names is self._last_missing_names:
+            return self._last_missing
         missing = self._missing.get(names)
         if missing is None:
             missing = _NONE if self._joint_set.issubset(names) else \
@@ -198,6 +211,7 @@ class RobotModel:
             if len(self._missing) >= MAX_NAME_LISTS:
                 self._missing.clear()
             self._missing[names] = missing
+        self._last_missing_names, self._last_missing = names, missing
         return missing
 
     def joint_vectors(self, mapping: JointMap, positions: np.ndarray,

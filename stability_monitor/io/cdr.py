@@ -33,6 +33,7 @@ _HEADER_LE = (b'\x00\x01\x00\x00', b'\x00\x01\x00\x01', b'\x00\x01\x00\x02', b'\
 _HEADERS = frozenset(_HEADER_LE)
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
+_HEAD = struct.Struct('<4siI')  # encapsulation, stamp
 _F64x3 = struct.Struct('<3d')
 _F64x6 = struct.Struct('<6d')
 _F64x7 = struct.Struct('<7d')
@@ -235,7 +236,7 @@ class WrenchDecoder:
     """
 
     def __init__(self) -> None:
-        # (the frame's bytes, the frame, the struct of header and wrench)
+        # (the frame's bytes, the frame, where the wrench's six float64 start)
         self._layouts = _Layouts()
 
     def __call__(self, buf: bytes | memoryview) -> WrenchSample:
@@ -246,16 +247,16 @@ class WrenchDecoder:
         """
         layout = self._layouts.find(buf)
         if layout is not None:
-            _, frame, fixed = layout
-            head, sec, nanosec, *values = fixed.unpack_from(buf)
+            _, frame, values_at = layout
+            head, sec, nanosec = _HEAD.unpack_from(buf)
             if head in _HEADERS:
-                both = np.array(values)
-                return WrenchSample(sec * 1_000_000_000 + nanosec, frame, both[:3], both[3:])
+                # Views of the message's bytes (read-only, as the joint states' arrays).
+                return WrenchSample(sec * 1_000_000_000 + nanosec, frame,
+                                    np.frombuffer(buf, _F8, 3, values_at),
+                                    np.frombuffer(buf, _F8, 3, values_at + 24))
         sample = decode_wrench_stamped(buf)
         _, end = _string(buf, 12)
-        values_at = _align(end, 8)
-        self._layouts.remember(len(buf), (bytes(buf[12:end]), sample.frame,
-                                          struct.Struct(f'<4siI{values_at - 12}x6d')))
+        self._layouts.remember(len(buf), (bytes(buf[12:end]), sample.frame, _align(end, 8)))
         return sample
 
 
