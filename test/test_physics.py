@@ -388,6 +388,16 @@ def _talos_urdf() -> str | None:
     return None
 
 
+def _robot(robot_name: str) -> RobotModel:
+    """The project humanoid, or Talos (skipped without example-robot-data)."""
+    if robot_name != 'talos':
+        return RobotModel(URDF)
+    urdf = _talos_urdf()
+    if urdf is None:
+        pytest.skip('example-robot-data is not installed')
+    return RobotModel(urdf)
+
+
 @pytest.mark.parametrize('robot_name', ['project humanoid', 'talos'])
 def test_fixed_frame_motion_keeps_the_frame_at_rest(robot_name: str) -> None:
     """The base motion that keeps a sole at rest (one kinematics pass, the base at rest):
@@ -396,13 +406,7 @@ def test_fixed_frame_motion_keeps_the_frame_at_rest(robot_name: str) -> None:
     joint rates and accelerations."""
     from stability_monitor.core.base_state import fixed_frame_motion
 
-    if robot_name == 'talos':
-        urdf = _talos_urdf()
-        if urdf is None:
-            pytest.skip('example-robot-data is not installed')
-        robot = RobotModel(urdf)
-    else:
-        robot = RobotModel(URDF)
+    robot = _robot(robot_name)
     frames = ('left_sole_link', 'right_sole_link')
     model = robot.model
     assert all(model.existFrame(frame) for frame in frames)
@@ -434,13 +438,7 @@ def test_stance_fixed_rows_from_the_measured_sole_motion(robot_name: str) -> Non
     from stability_monitor.core import kernels
     from stability_monitor.core.base_state import fixed_frame_motion
 
-    if robot_name == 'talos':
-        urdf = _talos_urdf()
-        if urdf is None:
-            pytest.skip('example-robot-data is not installed')
-        robot = RobotModel(urdf)
-    else:
-        robot = RobotModel(URDF)
+    robot = _robot(robot_name)
     model = robot.model
     frames = [model.getFrameId(name) for name in ('left_sole_link', 'right_sole_link')]
     data, reference = model.createData(), model.createData()
