@@ -181,15 +181,19 @@ def _analyze(bag_path: Path, params: Params, out_dir: Path, urdf: str | None,
             # What start-up made (modules, the model, the kernels: most objects there
             # are) lives through the loop: out of the collector's sight, its full
             # collections scan only what the loop made (as the node's). Given back after
-            # (a batch analyses many bags in one process).
-            gc.freeze()
+            # (a batch analyses many bags in one process), unless the caller had frozen
+            # objects of its own: then left as it is.
+            freeze = gc.get_freeze_count() == 0
+            if freeze:
+                gc.freeze()
             try:
                 for event in bag.events():
                     if not event.feed(session):
                         problems[event.error] += 1
                 session.finish()
             finally:
-                gc.unfreeze()
+                if freeze:
+                    gc.unfreeze()
         except BaseException:
             files.abort()
             raise

@@ -144,6 +144,26 @@ def test_results_do_not_depend_on_the_batch_size(standing_bag: Path, tmp_path: P
     assert one.csv.read_text() == many.csv.read_text()
 
 
+def test_the_collector_is_given_back(standing_bag: Path, tmp_path: Path) -> None:
+    """``analyze`` keeps start-up's objects from the collector during its loop only (a
+    batch runs many in one process), and leaves a caller's own freeze as it was."""
+    import gc
+
+    gc.unfreeze()  # another test's node may have frozen this process's objects
+    params = load_params(PARAMS)
+    analyze(standing_bag, params, out_dir=tmp_path / 'a', write_bag=False, write_plot=False)
+    assert gc.get_freeze_count() == 0
+    kept = [[] for _ in range(100)]  # noqa: F841 - objects of the caller's, frozen below
+    gc.freeze()
+    try:
+        frozen = gc.get_freeze_count()
+        analyze(standing_bag, params, out_dir=tmp_path / 'b', write_bag=False,
+                write_plot=False)
+        assert gc.get_freeze_count() >= frozen - 10  # still frozen, not given back
+    finally:
+        gc.unfreeze()
+
+
 def test_the_files_do_not_depend_on_the_process_that_writes_them(standing_bag: Path,
                                                                  tmp_path: Path) -> None:
     """Written in a child process while the analysis goes on, or in this one: the same
