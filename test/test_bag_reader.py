@@ -34,6 +34,10 @@ def _ours(bag: Path, topics: set[str]) -> list[tuple[str, str, int, bytes]]:
     source = _Rosbags(bag)
     try:
         assert source.fast is not None  # the fast path is what is tested
+        assert source.reader is None  # without rosbags: its connections from the metadata
+        with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+            assert sorted((c.topic, c.msgtype, c.count) for c in source.connections) == \
+                sorted((c.topic, c.msgtype, c.msgcount) for c in reader.connections)
         return [(topic, msgtype, t, bytes(raw))
                 for topic, msgtype, t, raw in source.messages(topics)]
     finally:

@@ -17,14 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
-
 from ..core.errors import StabilityMonitorError
 from ..core.params import Params
 from ..core.samples import JointStateSample, OdometrySample, WrenchSample
 from .cdr import CdrError
-from .decode import InputDecoder
+from .decode import InputDecoder, typestore
 from .mcap_format import (
     CHANNEL,
     CHUNK_INDEX,
@@ -39,11 +36,20 @@ from .mcap_format import (
 if TYPE_CHECKING:  # a reader process needs no monitor (numba, Pinocchio)
     from ..core.session import InputSession
 
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
 ODOMETRY = 'nav_msgs/msg/Odometry'
 STRING = 'std_msgs/msg/String'
+
+
+def __getattr__(name: str) -> Any:
+    """``TYPESTORE``: ``rosbags``' Jazzy type store, made on first use.
+
+    Importing ``rosbags`` takes 0.15 s that an intact MCAP bag's analysis does not need.
+    """
+    if name == 'TYPESTORE':
+        return typestore()
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
 
 class BagError(StabilityMonitorError):
@@ -109,17 +115,27 @@ class _Connection:
 class _Rosbags:
     """A readable rosbag2 bag, through ``rosbags``' ``AnyReader`` (log order).
 
-    The messages of an intact MCAP bag are read by :class:`_IndexedMcap` (the same bytes
-    in the same order, a few times faster); any other bag by ``rosbags``.
+    An intact MCAP bag (its ``metadata.yaml`` lists MCAP files whose summaries are
+    there) is read by :class:`_IndexedMcap` alone: the same bytes in the same order, a
+    few times faster, its connections as ``metadata.yaml`` gives them (as ``rosbags``
+    reads them), without importing ``rosbags``. Any other bag is opened and read by
+    ``rosbags``, which refuses a damaged one.
     """
 
     def __init__(self, bag_dir: Path) -> None:
-        self.reader = AnyReader([bag_dir], default_typestore=TYPESTORE)
+        self.damage = ''  # only intact bags come here
+        self.reader: Any = None
+        self.fast = _IndexedMcap.of(bag_dir)
+        if self.fast is not None and self.fast.connections is not None:
+            self.connections = self.fast.connections
+            return
+        from rosbags.highlevel import AnyReader
+
+        self.fast = None
+        self.reader = AnyReader([bag_dir], default_typestore=typestore())
         self.reader.open()
-        self.damage = ''  # rosbags reads only intact bags
         self.connections = [_Connection(c.topic, c.msgtype, c.msgcount)
                             for c in self.reader.connections]
-        self.fast = _IndexedMcap.of(bag_dir)
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
         if self.fast is not None:
@@ -130,7 +146,8 @@ class _Rosbags:
             yield connection.topic, connection.msgtype, log_time, raw
 
     def close(self) -> None:
-        self.reader.close()
+        if self.reader is not None:
+            self.reader.close()
 
 
 _U16 = struct.Struct('<H')
@@ -154,12 +171,15 @@ class _IndexedMcap:
     file, an unknown chunk compression) is left to ``rosbags``.
     """
 
-    def __init__(self, files: list[Path]) -> None:
+    def __init__(self, files: list[Path], connections: list[_Connection] | None) -> None:
         self.files = files
+        #: The bag's connections from ``metadata.yaml``; None when a file is not intact
+        #: (no MCAP magic at either end, no summary) or the metadata lacks them.
+        self.connections = connections
 
     @staticmethod
     def of(bag_dir: Path) -> _IndexedMcap | None:
-        """For a bag ``rosbags`` opened: this reader, or None when it does not apply."""
+        """For an MCAP bag: this reader, or None when it does not apply."""
         try:
             import lz4.frame  # noqa: F401 - chunk decompression, installed with mcap
             import zstandard  # noqa: F401
@@ -172,12 +192,42 @@ class _IndexedMcap:
         if (info.get('storage_identifier') != 'mcap'
                 or info.get('compression_mode') not in (None, '', 'none', 'NONE')):
             return None
-        return _IndexedMcap(files)
+        connections = None
+        if all(map(_intact, files)):
+            try:
+                connections = [
+                    _Connection(str(entry['topic_metadata']['name']),
+                                str(entry['topic_metadata']['type']),
+                                int(entry['message_count']))
+                    for entry in info['topics_with_message_count']]
+            except (KeyError, TypeError, ValueError):
+                connections = None
+        return _IndexedMcap(files, connections)
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
         for path in self.files:
             with path.open('rb') as stream:
                 yield from _file_messages(stream, topics)
+
+
+def _intact(path: Path) -> bool:
+    """Whether an MCAP file has its magic at both ends and a summary section."""
+    try:
+        with path.open('rb') as stream:
+            if stream.read(len(MAGIC)) != MAGIC:
+                return False
+            stream.seek(0, 2)
+            size = stream.tell()
+            if size < 2 * len(MAGIC) + FOOTER_RECORD_SIZE:
+                return False
+            stream.seek(size - len(MAGIC) - FOOTER_RECORD_SIZE)
+            tail = stream.read(FOOTER_RECORD_SIZE + len(MAGIC))
+    except OSError:
+        return False
+    if tail[-len(MAGIC):] != MAGIC or tail[0] != FOOTER:
+        return False
+    summary_start, _, _ = _FOOTER_FIELDS.unpack_from(tail, 9)
+    return 0 < summary_start < size
 
 
 def _string_at(buf: bytes, pos: int) -> tuple[str, int]:
@@ -498,7 +548,7 @@ class InputBag:
         text = None
         for _, msgtype, _, raw in self.source.messages({'/robot_description'}):
             if msgtype == STRING:
-                text = str(TYPESTORE.deserialize_cdr(raw, msgtype).data)
+                text = str(typestore().deserialize_cdr(raw, msgtype).data)
         return text
 
     def events(self) -> Iterator[InputEvent]:
