@@ -1,8 +1,8 @@
 """Read monitor inputs from rosbag2 bags (MCAP or SQLite3); :mod:`.writer` writes bags.
 
-A bag is opened by ``rosbags``' ``AnyReader``; the messages of an intact MCAP bag are
-read through its chunk indexes (:class:`_IndexedMcap`, in ``rosbags``' order), any other
-bag's by ``rosbags``, a recording cut short by the salvage reader. The hot messages are
+An intact MCAP bag is read through its chunk indexes (:class:`_IndexedMcap`, in
+``rosbags``' order, its connections from ``metadata.yaml``), any other bag by ``rosbags``'
+``AnyReader``, a recording cut short by the salvage reader. The hot messages are
 decoded by :mod:`.cdr`, everything else by ``rosbags``' generic deserialiser.
 """
 
