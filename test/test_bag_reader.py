@@ -33,9 +33,10 @@ def _rosbags(bag: Path, topics: set[str]) -> list[tuple[str, str, int, bytes]]:
 def _ours(bag: Path, topics: set[str]) -> list[tuple[str, str, int, bytes]]:
     source = _Rosbags(bag)
     try:
-        assert source.fast is not None  # the fast path is what is tested
-        assert source.reader is None  # without rosbags: its connections from the metadata
         with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+            if reader.message_count:  # the fast path is what is tested (an empty file
+                assert source.fast is not None  # has no chunk: rosbags reads it)
+                assert source.reader is None  # without rosbags: connections from metadata
             assert sorted((c.topic, c.msgtype, c.count) for c in source.connections) == \
                 sorted((c.topic, c.msgtype, c.msgcount) for c in reader.connections)
         return [(topic, msgtype, t, bytes(raw))
@@ -116,3 +117,45 @@ def test_a_recorded_bag_reads_as_with_rosbags(tmp_path: Path) -> None:
     topics = {'/joint_states', '/wrench'}
     assert _ours(bag, topics) == _rosbags(bag, topics)
     assert len(_ours(bag, topics)) == 6000
+
+
+def test_an_unchunked_or_cut_mcap_file_is_read_by_rosbags(tmp_path: Path) -> None:
+    """A file written without chunks keeps its messages outside any chunk index: it is
+    read by ``rosbags`` (the indexed reader would find none). One whose end is missing
+    is not opened as intact either (``rosbags`` refuses it: the salvage reader's)."""
+    from stability_monitor.io.bag import BagError, open_bag
+
+    _write(tmp_path, [[1, 2, 3], [2, 5], []], 1 << 20)
+    path = tmp_path / 'bag.mcap'
+    with path.open('rb') as stream:  # in time order, as a recorder writes them (rosbags
+        records = list(make_reader(stream).iter_messages(log_time_order=True))  # needs it)
+    with path.open('wb') as stream:
+        writer = RawWriter(stream, use_chunking=False)
+        writer.start('ros2', 'test')
+        schema = writer.register_schema(records[0][0].name, records[0][0].encoding,
+                                        records[0][0].data)
+        channels: dict[str, int] = {}
+        for _, channel, message in records:
+            if channel.topic not in channels:
+                channels[channel.topic] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schema, channel.metadata)
+            writer.add_message(channels[channel.topic], message.log_time, message.data,
+                               message.publish_time, message.sequence)
+        writer.finish()
+    source = _Rosbags(tmp_path)
+    try:
+        assert source.fast is None
+        read = [(t, m, time, bytes(raw)) for t, m, time, raw in source.messages({'/a', '/b'})]
+    finally:
+        source.close()
+    assert read == _rosbags(tmp_path, {'/a', '/b'})
+    assert len(read) == 5
+    path.write_bytes(path.read_bytes()[:-30])  # the footer's end lost
+    try:
+        source = open_bag(tmp_path)
+    except BagError:
+        return  # nothing readable before the damage: refused with a message
+    try:
+        assert not isinstance(source, _Rosbags)  # the salvage reader, not the fast one
+    finally:
+        source.close()

@@ -174,7 +174,8 @@ class _IndexedMcap:
     def __init__(self, files: list[Path], connections: list[_Connection] | None) -> None:
         self.files = files
         #: The bag's connections from ``metadata.yaml``; None when a file is not intact
-        #: (no MCAP magic at either end, no summary) or the metadata lacks them.
+        #: and chunk-indexed (:func:`_indexed`) or the metadata lacks them: ``rosbags``
+        #: then opens and reads the bag.
         self.connections = connections
 
     @staticmethod
@@ -193,7 +194,7 @@ class _IndexedMcap:
                 or info.get('compression_mode') not in (None, '', 'none', 'NONE')):
             return None
         connections = None
-        if all(map(_intact, files)):
+        if all(map(_indexed, files)):
             try:
                 connections = [
                     _Connection(str(entry['topic_metadata']['name']),
@@ -210,24 +211,23 @@ class _IndexedMcap:
                 yield from _file_messages(stream, topics)
 
 
-def _intact(path: Path) -> bool:
-    """Whether an MCAP file has its magic at both ends and a summary section."""
+def _indexed(path: Path) -> bool:
+    """Whether an MCAP file is intact and chunk-indexed.
+
+    Its magic at both ends, a summary section, and chunk indexes in it: a file written
+    without chunks keeps its messages outside any, where the indexed reader finds none.
+    """
     try:
         with path.open('rb') as stream:
             if stream.read(len(MAGIC)) != MAGIC:
                 return False
             stream.seek(0, 2)
-            size = stream.tell()
-            if size < 2 * len(MAGIC) + FOOTER_RECORD_SIZE:
+            if stream.tell() < 2 * len(MAGIC) + FOOTER_RECORD_SIZE:
                 return False
-            stream.seek(size - len(MAGIC) - FOOTER_RECORD_SIZE)
-            tail = stream.read(FOOTER_RECORD_SIZE + len(MAGIC))
-    except OSError:
+            _, chunks = _summary(stream)
+    except (OSError, BagError, struct.error, IndexError, UnicodeDecodeError):
         return False
-    if tail[-len(MAGIC):] != MAGIC or tail[0] != FOOTER:
-        return False
-    summary_start, _, _ = _FOOTER_FIELDS.unpack_from(tail, 9)
-    return 0 < summary_start < size
+    return bool(chunks)
 
 
 def _string_at(buf: bytes, pos: int) -> tuple[str, int]:
