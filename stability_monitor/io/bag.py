@@ -115,11 +115,11 @@ class _Connection:
 class _Rosbags:
     """A readable rosbag2 bag, through ``rosbags``' ``AnyReader`` (log order).
 
-    An intact MCAP bag (its ``metadata.yaml`` lists MCAP files whose summaries are
-    there) is read by :class:`_IndexedMcap` alone: the same bytes in the same order, a
-    few times faster, its connections as ``metadata.yaml`` gives them (as ``rosbags``
-    reads them), without importing ``rosbags``. Any other bag is opened and read by
-    ``rosbags``, which refuses a damaged one.
+    An intact MCAP bag (its ``metadata.yaml`` lists MCAP files that are whole and
+    chunk-indexed, :func:`_indexed`) is read by :class:`_IndexedMcap` alone: the same
+    bytes in the same order, a few times faster, its connections as ``metadata.yaml``
+    gives them (as ``rosbags`` reads them), without importing ``rosbags``. Any other bag
+    is opened and read by ``rosbags``, which refuses a damaged one.
     """
 
     def __init__(self, bag_dir: Path) -> None:
