@@ -171,12 +171,14 @@ class _IndexedMcap:
     file, an unknown chunk compression) is left to ``rosbags``.
     """
 
-    def __init__(self, files: list[Path], connections: list[_Connection] | None) -> None:
+    def __init__(self, files: list[Path], connections: list[_Connection] | None,
+                 summaries: list[_Summary]) -> None:
         self.files = files
         #: The bag's connections from ``metadata.yaml``; None when a file is not intact
         #: and chunk-indexed (:func:`_indexed`) or the metadata lacks them: ``rosbags``
         #: then opens and reads the bag.
         self.connections = connections
+        self._summaries = summaries  # each file's, read once when the bag was opened
 
     @staticmethod
     def of(bag_dir: Path) -> _IndexedMcap | None:
@@ -194,7 +196,8 @@ class _IndexedMcap:
                 or info.get('compression_mode') not in (None, '', 'none', 'NONE')):
             return None
         connections = None
-        if all(map(_indexed, files)):
+        summaries = [_indexed(path) for path in files]
+        if all(summaries):
             try:
                 connections = [
                     _Connection(str(entry['topic_metadata']['name']),
@@ -203,16 +206,17 @@ class _IndexedMcap:
                     for entry in info['topics_with_message_count']]
             except (KeyError, TypeError, ValueError):
                 connections = None
-        return _IndexedMcap(files, connections)
+        return _IndexedMcap(files, connections, [s for s in summaries if s is not None])
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
-        for path in self.files:
+        """The messages on ``topics``; only for a reader with :attr:`connections`."""
+        for path, summary in zip(self.files, self._summaries, strict=True):
             with path.open('rb') as stream:
-                yield from _file_messages(stream, topics)
+                yield from _file_messages(stream, topics, summary)
 
 
-def _indexed(path: Path) -> bool:
-    """Whether an MCAP file is intact and chunk-indexed.
+def _indexed(path: Path) -> _Summary | None:
+    """The summary of an intact, chunk-indexed MCAP file; None for any other.
 
     Its magic at both ends, a summary section, and chunk indexes in it: a file written
     without chunks keeps its messages outside any, where the indexed reader finds none.
@@ -220,14 +224,14 @@ def _indexed(path: Path) -> bool:
     try:
         with path.open('rb') as stream:
             if stream.read(len(MAGIC)) != MAGIC:
-                return False
+                return None
             stream.seek(0, 2)
             if stream.tell() < 2 * len(MAGIC) + FOOTER_RECORD_SIZE:
-                return False
-            _, chunks = _summary(stream)
+                return None
+            summary = _summary(stream)
     except (OSError, BagError, struct.error, IndexError, UnicodeDecodeError):
-        return False
-    return bool(chunks)
+        return None
+    return summary if summary[1] else None
 
 
 def _string_at(buf: bytes, pos: int) -> tuple[str, int]:
@@ -235,7 +239,11 @@ def _string_at(buf: bytes, pos: int) -> tuple[str, int]:
     return buf[pos + 4:pos + 4 + length].decode(), pos + 4 + length
 
 
-def _summary(stream: BinaryIO) -> tuple[dict[int, tuple[str, str]], list[tuple[Any, ...]]]:
+#: An MCAP file's channels (id -> topic, schema name) and chunk indexes.
+_Summary = tuple[dict[int, tuple[str, str]], list[tuple[Any, ...]]]
+
+
+def _summary(stream: BinaryIO) -> _Summary:
     """Channels (id -> topic, schema name) and chunk indexes of one MCAP file."""
     stream.seek(0, 2)
     size = stream.tell()
@@ -322,9 +330,9 @@ def _log_time(message: tuple[int, str, str, bytes]) -> int:
     return message[0]
 
 
-def _file_messages(stream: BinaryIO, topics: set[str]
+def _file_messages(stream: BinaryIO, topics: set[str], summary: _Summary
                    ) -> Iterator[tuple[str, str, int, bytes]]:
-    channels, chunks = _summary(stream)
+    channels, chunks = summary
     wanted = {cid: c for cid, c in channels.items() if c[0] in topics}
     chunks = [c for c in chunks if c[3] & wanted.keys()]
     if not chunks:
