@@ -718,9 +718,7 @@ class StabilityMonitor:
         for k, (contact, wrench) in enumerate(zip(self.contacts, wrenches, strict=True)):
             has_wrench[k] = wrench is not None
             if wrench is not None:
-                fid = contact.wrench_frames.get(wrench.frame)  # known: the usual case
-                frames[k] = (self._wrench_frame_id(contact, wrench.frame) if fid is None
-                             else fid)
+                frames[k] = self._wrench_frame_id(contact, wrench.frame)
                 row = values[k]
                 row[:3] = wrench.force_in_frame
                 row[3:] = wrench.torque_in_frame
