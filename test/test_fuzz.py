@@ -37,6 +37,10 @@ class _Sink:
         if isinstance(data, bytes | bytearray):
             self.data.append(bytes(data))
 
+    @staticmethod
+    def get_subscription_count() -> int:
+        return 1  # a subscriber: the node publishes only to topics that have one
+
 
 @pytest.fixture(scope='module')
 def node():

@@ -31,6 +31,10 @@ class _Recorder:
     def publish(self, message: object) -> None:
         self.published.append(message)
 
+    @staticmethod
+    def get_subscription_count() -> int:
+        return 1  # a subscriber: the node publishes only to topics that have one
+
 
 @pytest.fixture
 def make_node():
@@ -194,3 +198,70 @@ def test_two_statuses_that_do_not_flap(make_node) -> None:
     balance = recorder.published[-1].status[1]
     assert balance.level[0] == 1
     assert balance.message.startswith('at risk: zram outside the support polygon by')
+
+
+class _Counting:
+    """A real publisher whose publications are counted."""
+
+    def __init__(self, publisher: object) -> None:
+        self.publisher = publisher
+        self.count = 0
+
+    def get_subscription_count(self) -> int:
+        return int(self.publisher.get_subscription_count())  # type: ignore[attr-defined]
+
+    def publish(self, message: object) -> None:
+        self.count += 1
+        self.publisher.publish(message)  # type: ignore[attr-defined]
+
+
+def test_outputs_published_to_subscribed_topics_only(make_node) -> None:
+    """A topic is encoded and published while it has a subscriber (over DDS, in this
+    process): from at most SUBSCRIBER_CHECK_PERIOD after a subscriber matched until it
+    left; the topics no one reads cost nothing."""
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import PointStamped, PolygonStamped
+
+    from stability_monitor.ros.node import SUBSCRIBER_CHECK_PERIOD
+    from stability_monitor.ros.qos import STREAM_QOS
+
+    node = make_node('--params-file', str(PARAMS))
+    node._outputs = [(stream, _Counting(pub)) for stream, pub in node._outputs]
+    node._polygon_pub = _Counting(node._polygon_pub)
+    counted = {f'/stability_monitor/{stream.topic}': pub for stream, pub in node._outputs}
+    counted['/stability_monitor/support_polygon'] = node._polygon_pub
+    reader = rclpy.create_node('reader', context=node.context)
+
+    def matched(topic: str, count: int) -> None:
+        deadline = time.monotonic() + 10
+        while (counted[topic].get_subscription_count() != count
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+        assert counted[topic].get_subscription_count() == count
+        time.sleep(SUBSCRIBER_CHECK_PERIOD)  # the node's next look sees it
+
+    def published(first: int, cycles: int) -> dict[str, int]:
+        before = {topic: pub.count for topic, pub in counted.items()}
+        for k in range(first, first + cycles):
+            _cycle(node, k)
+        return {topic: pub.count - before[topic] for topic, pub in counted.items()
+                if pub.count > before[topic]}
+
+    try:
+        assert published(0, 5) == {}  # no subscriber yet
+        zmp = reader.create_subscription(PointStamped, '/stability_monitor/zmp',
+                                         lambda _: None, STREAM_QOS)
+        matched('/stability_monitor/zmp', 1)
+        assert published(5, 5) == {'/stability_monitor/zmp': 5}
+        reader.create_subscription(PolygonStamped, '/stability_monitor/support_polygon',
+                                   lambda _: None, STREAM_QOS)
+        matched('/stability_monitor/support_polygon', 1)
+        assert published(10, 5) == {'/stability_monitor/zmp': 5,
+                                    '/stability_monitor/support_polygon': 5}
+        reader.destroy_subscription(zmp)
+        matched('/stability_monitor/zmp', 0)
+        assert published(15, 5) == {'/stability_monitor/support_polygon': 5}
+    finally:
+        reader.destroy_node()

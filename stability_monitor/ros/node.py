@@ -4,7 +4,8 @@ Inputs arrive as serialized messages (``raw=True``) and are decoded by the same 
 as ``analyze``; each goes with its arrival time into the same
 :class:`~stability_monitor.core.InputSession` as ``analyze`` uses, which pairs them by
 stamp and measures the samples. Outputs are encoded straight to CDR and published as
-bytes.
+bytes, on the topics that have a subscriber (every topic is computed: the diagnostics
+and events read them all).
 """
 
 from __future__ import annotations
@@ -99,6 +100,11 @@ EVENT_ROWS = 50
 #: Wall-clock seconds without a joint_states message after which /diagnostics says so.
 INPUT_SILENCE = 1.0
 
+#: How often the node looks which output topics have a subscriber [s]. A topic without
+#: one is neither encoded nor published (a volatile topic's message would reach no one):
+#: a new subscriber's first message is at most this much later than its matching.
+SUBSCRIBER_CHECK_PERIOD = 0.005
+
 
 def keeping_up(handed: tuple[int, int] | None, newest: tuple[int, int]) -> bool:
     """Whether a node keeps up, from the newest row and the last one it handed over.
@@ -172,12 +178,17 @@ class StabilityMonitorNode(Node):
             types[stream.msgtype], f'~/{stream.topic}', copy(STREAM_QOS),
             qos_overriding_options=_OVERRIDABLE))
             for stream in streams([c.name for c in params.contacts])]
-        self._streams = [stream for stream, _ in self._outputs]  # row_values' order
         self._polygon_pub = self.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}',
                                                   copy(STREAM_QOS),
                                                   qos_overriding_options=_OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
+        # The outputs that have a subscriber (or keep messages for late ones), looked up
+        # every SUBSCRIBER_CHECK_PERIOD while samples are published.
+        self._live: list[Any] = []
+        self._live_streams: list[Any] = []  # row_values' order
+        self._polygon_live = self._markers_live = False
+        self._next_check_ns = 0
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
         if params.robot_description_file:
@@ -395,21 +406,41 @@ class StabilityMonitorNode(Node):
             (log.warning if event.kind == 'fall' else log.info)(f'event: {self.last_event}')
 
     # ------------------------------------------------------------------ outputs
+    def _check_subscribers(self) -> None:
+        """Find the outputs that have a subscriber (matched reader) now.
+
+        The others are volatile (their durability cannot be overridden): a message
+        published there would reach no one, now or later.
+        """
+        self._live = [(stream, publisher) for stream, publisher in self._outputs
+                      if publisher.get_subscription_count()]
+        self._live_streams = [stream for stream, _ in self._live]
+        self._polygon_live = self._polygon_pub.get_subscription_count() > 0
+        self._markers_live = self._markers_pub.get_subscription_count() > 0
+
     def _publish(self, criteria: Criteria, rows: list[int]) -> None:
-        stamps = criteria.stamp_ns[rows]
+        now = time.monotonic_ns()
+        if now >= self._next_check_ns:
+            self._next_check_ns = now + round(SUBSCRIBER_CHECK_PERIOD * 1e9)
+            self._check_subscribers()
+        stamps = criteria.stamp_ns[rows].tolist()
         encoder = self._encoder
-        outputs = self._outputs
-        for row, stamp in zip(rows, stamps.tolist(), strict=True):
-            head = encoder.head(stamp)
-            for values, (_, publisher) in zip(row_values(criteria, row, self._streams),
-                                              outputs, strict=True):
-                if values is not None:
-                    publisher.publish(head + encoder.body(values))
-        for row, stamp in zip(rows, stamps.tolist(), strict=True):
+        live, live_streams = self._live, self._live_streams
+        if live:
+            for row, stamp in zip(rows, stamps, strict=True):
+                head = encoder.head(stamp)
+                for values, (_, publisher) in zip(row_values(criteria, row, live_streams),
+                                                  live, strict=True):
+                    if values is not None:
+                        publisher.publish(head + encoder.body(values))
+        markers_period = self.markers_period_ns if self._markers_live else 0
+        if not (self._polygon_live or markers_period):
+            return
+        for row, stamp in zip(rows, stamps, strict=True):
             points = polygon_points(criteria, row)
-            if points is not None:
-                self._polygon_pub.publish(self._encoder.polygon(stamp, points))
-            if self.markers_period_ns and stamp - self._last_markers >= self.markers_period_ns:
+            if points is not None and self._polygon_live:
+                self._polygon_pub.publish(encoder.polygon(stamp, points))
+            if markers_period and stamp - self._last_markers >= markers_period:
                 self._last_markers = stamp
                 self._markers_pub.publish(markers(criteria, row, points,
                                                   self.params.world_frame))
