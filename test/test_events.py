@@ -20,7 +20,7 @@ from stability_monitor.cli import main
 from stability_monitor.core import RobotModel, load_params
 from stability_monitor.core.criteria import GROUND_POINTS, Criteria
 from stability_monitor.core.errors import ConfigError
-from stability_monitor.core.events import Event, EventDetector
+from stability_monitor.core.events import Event, EventBuffer, EventDetector, EventRows
 from stability_monitor.core.flags import CONTACT_UNKNOWN, FAILED, FLIGHT
 from stability_monitor.core.params import EventParams, as_flat, params_from_flat
 from stability_monitor.io.table import EVENT_COLUMNS
@@ -179,6 +179,32 @@ def test_the_events_do_not_depend_on_the_batches(spans: list[tuple[int, int, flo
     assert detect(data, cuts) == whole
     if not cuts:
         assert detect(data, list(range(1, 400))) == whole
+
+
+def test_the_node_buffer_gives_the_rows_of_its_batches() -> None:
+    """The node's buffer of batches gives the event columns the rows would give at once;
+    it says when it is full and refuses a batch that does not fit."""
+    rng = np.random.default_rng(3)
+    data = rows(50)
+    for name in ('margins', 'zmp', 'cop', 'external_wrench', 'friction',
+                 'ground_reaction_measured', 'com_velocity'):
+        column = getattr(data, name)
+        column[:] = rng.normal(size=column.shape)
+    data.flags[:] = rng.integers(0, 64, size=50)
+    data.active[:] = rng.random((50, 2)) < 0.5
+    buffer = EventBuffer(40)
+    full = [buffer.add(subset(data, a, b)) for a, b in ((0, 1), (1, 17), (17, 40))]
+    assert full == [False, False, True]
+    with pytest.raises(ValueError, match='do not fit'):
+        buffer.add(subset(data, 40, 41))
+    gathered, expected = buffer.take(), EventRows.of(subset(data, 0, 40))
+    for field in dataclasses.fields(EventRows):
+        np.testing.assert_array_equal(getattr(gathered, field.name),
+                                      getattr(expected, field.name), err_msg=field.name)
+        assert getattr(gathered, field.name).dtype == getattr(expected, field.name).dtype
+    assert buffer.size == 0
+    assert not buffer.add(subset(data, 40, 50))
+    assert len(buffer.take()) == 10
 
 
 def test_event_parameters_are_validated() -> None:

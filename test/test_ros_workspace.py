@@ -175,7 +175,8 @@ def test_reset_service_restarts_the_filters(make_node) -> None:
 def test_two_statuses_that_do_not_flap(make_node) -> None:
     """/diagnostics carries the node's inputs and the robot's balance as two statuses; a
     fault flapping at the sample rate (a wrench dropped every other sample) gives at most
-    five level changes a second, and the balance status says why the robot is at risk."""
+    five level changes a second, and the balance status says why the robot is at risk
+    and which events are under way."""
     node = make_node('--params-file', str(PARAMS))
     recorder = _Recorder()
     node._diagnostics_pub = recorder
@@ -198,6 +199,7 @@ def test_two_statuses_that_do_not_flap(make_node) -> None:
     balance = recorder.published[-1].status[1]
     assert balance.level[0] == 1
     assert balance.message.startswith('at risk: zram outside the support polygon by')
+    assert '; under way: zram_outside for ' in balance.message  # the events, confirmed
 
 
 class _Counting:

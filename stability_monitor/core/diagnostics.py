@@ -8,6 +8,7 @@ robot's balance in one status: stable, at risk or falling, with the point that s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -65,6 +66,12 @@ def _diagnostics(flags: Any, states: Sequence[Any], contacts: tuple[str, ...], *
                 yield WARN, f'{name} outside the support polygon', flags & bit != 0
 
 
+#: What :func:`describe` said of a row's flags and wrench states (with the contacts and
+#: ``balance_too``), when its text holds no margin: a row like an earlier one is not
+#: described again.
+_DESCRIBED: dict[tuple[Any, ...], tuple[tuple[int, str], ...]] = {}
+
+
 def describe(criteria: Criteria, i: int, contacts: tuple[str, ...], *,
              balance_too: bool = True) -> list[tuple[int, str]]:
     """The diagnostics of row ``i``: ``(level, message)`` pairs.
@@ -76,9 +83,15 @@ def describe(criteria: Criteria, i: int, contacts: tuple[str, ...], *,
         balance_too: Also the balance messages (points outside, flight, no support);
             the node reports those in its balance status (:func:`balance`) instead.
     """
-    out: list[tuple[int, str]] = []
+    flags = int(criteria.flags[i])
     states = criteria.wrench_state[i].tolist()
-    for level, message, carried in _diagnostics(int(criteria.flags[i]), states, contacts,
+    key = (flags, *states, contacts, balance_too)
+    known = _DESCRIBED.get(key)
+    if known is not None:  # the same flags and states before, and no margin in the text
+        return list(known)
+    out: list[tuple[int, str]] = []
+    margins = False
+    for level, message, carried in _diagnostics(flags, states, contacts,
                                                 balance_too=balance_too):
         if carried:
             point = message.split(' ', 1)[0]
@@ -86,7 +99,12 @@ def describe(criteria: Criteria, i: int, contacts: tuple[str, ...], *,
             if point in OUTSIDE:
                 margin = float(criteria.margins[i, GROUND_POINTS.index(point)])
                 detail = f' by {-margin * 1000:.0f} mm'
+                margins = True
             out.append((level, message + detail))
+    if not margins:
+        if len(_DESCRIBED) >= 4096:
+            _DESCRIBED.clear()
+        _DESCRIBED[key] = tuple(out)
     return out
 
 
@@ -109,6 +127,9 @@ def summarize(criteria: Criteria, contacts: tuple[str, ...]) -> dict[str, int]:
 #: means it is falling (the static criterion).
 AT_RISK = ('capture_point', 'zram', 'fri')
 FALLING = 'gcom'
+_AT_RISK_COLUMNS = tuple((name, GROUND_POINTS.index(name)) for name in AT_RISK)
+_FALLING_COLUMN = GROUND_POINTS.index(FALLING)
+_CAPTURE_POINT_COLUMN = GROUND_POINTS.index('capture_point')
 
 
 def balance(criteria: Criteria, i: int) -> tuple[int, str] | None:
@@ -127,16 +148,15 @@ def balance(criteria: Criteria, i: int) -> tuple[int, str] | None:
         return ERROR, 'falling: flight (no ground reaction)'
     if flags & NO_SUPPORT:
         return ERROR, 'falling: no support contact'
-    margins = criteria.margins[i]
-    gcom = float(margins[GROUND_POINTS.index(FALLING)])
+    margins = criteria.margins[i].tolist()
+    gcom = margins[_FALLING_COLUMN]
     if gcom < 0.0:
         return ERROR, f'falling: gcom outside the support polygon by {-gcom * 1000:.0f} mm'
-    outside = [(name, float(margins[GROUND_POINTS.index(name)])) for name in AT_RISK]
-    outside = [(name, m) for name, m in outside if m < 0.0]
+    outside = [(name, margins[k]) for name, k in _AT_RISK_COLUMNS if margins[k] < 0.0]
     if outside:
         return WARN, 'at risk: ' + '; '.join(
             f'{name} outside the support polygon by {-m * 1000:.0f} mm' for name, m in outside)
-    cp = float(margins[GROUND_POINTS.index('capture_point')])
-    if np.isnan(cp):
+    cp = margins[_CAPTURE_POINT_COLUMN]
+    if math.isnan(cp):
         return OK, 'stable'
     return OK, f'stable: capture point {cp * 1000:.0f} mm inside'

@@ -43,7 +43,8 @@ Kinds, with their condition and ``worst`` (the extreme over the span):
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -58,7 +59,7 @@ from .flags import (
 )
 from .params import EventParams
 
-__all__ = ['KINDS', 'Event', 'EventDetector', 'EventRows', 'format_stamp']
+__all__ = ['KINDS', 'Event', 'EventBuffer', 'EventDetector', 'EventRows', 'format_stamp']
 
 #: Every kind of event, in the order of the tables.
 KINDS = ('fall', 'fri_outside', 'capture_point_outside', 'zram_outside', 'zmp_cop_disagree',
@@ -125,8 +126,9 @@ class Event:
 class EventRows:
     """The columns of :class:`~.criteria.Criteria` the events are found from (copies).
 
-    The node keeps these for a few tens of rows and hands them over together: the
-    detector's cost is per call, and the events do not depend on the batches.
+    The node keeps its batches for a few hundred rows (:class:`EventBuffer`) and hands
+    their columns over together: the detector's cost is per call (about 0.3 ms, from 1
+    row to 200 on Talos), and the events do not depend on the batches.
     """
 
     stamp_ns: np.ndarray  # (n,)
@@ -145,19 +147,58 @@ class EventRows:
     @classmethod
     def of(cls, criteria: Criteria) -> EventRows:
         """The event columns of a batch of criteria."""
-        return cls(criteria.stamp_ns.copy(), criteria.flags.copy(), criteria.margins.copy(),
-                   criteria.zmp - criteria.cop, criteria.external_wrench[:, :3].copy(),
-                   criteria.friction[:, :, 2].copy(), criteria.active.copy(),
-                   criteria.ground_reaction_measured[:, 2].copy(),
-                   criteria.com_velocity[:, 2].copy())
+        return cls(*(np.array(get(criteria)) for get in _COLUMNS))
 
-    @classmethod
-    def join(cls, parts: Sequence[EventRows]) -> EventRows:
-        """Consecutive batches as one."""
-        if len(parts) == 1:
-            return parts[0]
-        return cls(*(np.concatenate([getattr(p, f.name) for p in parts])
-                     for f in fields(cls)))
+
+#: How each column of :class:`EventRows` is read from :class:`~.criteria.Criteria`, in
+#: field order.
+_COLUMNS: tuple[Callable[[Criteria], np.ndarray], ...] = (
+    lambda c: c.stamp_ns, lambda c: c.flags, lambda c: c.margins,
+    lambda c: c.zmp - c.cop, lambda c: c.external_wrench[:, :3],
+    lambda c: c.friction[:, :, 2], lambda c: c.active,
+    lambda c: c.ground_reaction_measured[:, 2], lambda c: c.com_velocity[:, 2])
+#: The fields of :class:`~.criteria.Criteria` those read.
+_READ = ('stamp_ns', 'flags', 'margins', 'zmp', 'cop', 'external_wrench', 'friction',
+         'active', 'ground_reaction_measured', 'com_velocity')
+
+
+class EventBuffer:
+    """Batches of criteria kept until their event columns are taken together.
+
+    Keeping a batch costs nothing (its arrays are its own); the columns of the batches
+    are gathered once, by :meth:`take`, with one concatenation each.
+
+    Args:
+        capacity: Most rows held.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.size = 0
+        self._batches: list[Criteria] = []
+
+    def add(self, criteria: Criteria) -> bool:
+        """Keep a batch; whether the buffer is full now.
+
+        Raises:
+            ValueError: the batch does not fit in the room left.
+        """
+        end = self.size + len(criteria)
+        if end > self.capacity:
+            raise ValueError(f'{len(criteria)} rows do not fit in the '
+                             f'{self.capacity - self.size} left')
+        self._batches.append(criteria)
+        self.size = end
+        return end == self.capacity
+
+    def take(self) -> EventRows:
+        """The event columns of the batches kept, as one; the buffer emptied."""
+        batches, self._batches, self.size = self._batches, [], 0
+        if len(batches) == 1:
+            return EventRows.of(batches[0])
+        joined = SimpleNamespace(**{name: np.concatenate([getattr(c, name) for c in batches])
+                                    for name in _READ})
+        return EventRows(*(get(joined) for get in _COLUMNS))  # type: ignore[arg-type]
 
 
 #: A track's rows: ``(states, values)``, both (n,): 1 holds, 0 does not, -1 unknown.

@@ -48,7 +48,7 @@ from ..core import (
 from ..core.criteria import Criteria
 from ..core.diagnostics import balance, describe
 from ..core.errors import ConfigError
-from ..core.events import KINDS, Event, EventDetector, EventRows
+from ..core.events import KINDS, Event, EventBuffer, EventDetector
 from ..core.flags import ERROR, OK, WARN
 from ..core.params import (
     NODE_NAME,
@@ -94,8 +94,12 @@ MAX_BATCH = 32
 BACKLOG_GRACE = 0.05
 
 #: Rows kept before the event detector sees them together (its cost is per call; the
-#: events do not depend on it); the diagnostics timer hands over the rest.
+#: events do not depend on it), once the last of them is published: the time that takes
+#: (about 0.7 ms on Talos) is then taken from the wait for the next sample's inputs.
 EVENT_ROWS = 50
+#: Rows kept longer than this [s] (a slow joint_states rate) are handed over by the
+#: diagnostics timer.
+EVENT_WAIT = 0.5
 
 #: Wall-clock seconds without a joint_states message after which /diagnostics says so.
 INPUT_SILENCE = 1.0
@@ -166,8 +170,9 @@ class StabilityMonitorNode(Node):
         self.events: EventDetector | None = None
         self.event_counts = dict.fromkeys(KINDS, 0)  # events that ended, by kind
         self.last_event = ''
-        self._event_rows: list[EventRows] = []
-        self._event_row_count = 0
+        self._event_rows: EventBuffer | None = None  # rows not yet seen by the detector
+        self._event_rows_since = 0.0  # self.clock() when the first of those came
+        self._ongoing: list[Event] = []  # events under way after the detector's last run
         self._last_diagnostics = -math.inf
         self._last_markers = 0
         self._last_log: dict[str, float] = {}
@@ -234,6 +239,7 @@ class StabilityMonitorNode(Node):
                 'start after installing; numba caches it for the next starts)')
         self.events = EventDetector(params.events, self.monitor.contact_names,
                                     self.monitor.support, robot.mass * params.gravity)
+        self._event_rows = EventBuffer(EVENT_ROWS)
         self.session = InputSession(self.monitor, self._on_rows, report=self._problem,
                                     capacity=MAX_BATCH, backlog_grace=BACKLOG_GRACE)
         # What start-up made (modules, the model, the kernels) lives as long as the node:
@@ -364,10 +370,13 @@ class StabilityMonitorNode(Node):
         self._handed = (int(criteria.stamp_ns[-1]), arrivals[-1])
         first = self._rows
         self._rows += len(criteria)
-        self._event_rows.append(EventRows.of(criteria))
-        self._event_row_count += len(criteria)
-        if self._event_row_count >= EVENT_ROWS:
+        rows = self._event_rows
+        assert rows is not None
+        if rows.size + len(criteria) > rows.capacity:
             self._find_events()
+        if not rows.size:
+            self._event_rows_since = self.clock()
+        full = rows.add(criteria)
         keep = [i for i in range(len(criteria)) if (first + i) % self.params.publish_every == 0]
         if keep:
             self._publish(criteria, keep)
@@ -381,21 +390,22 @@ class StabilityMonitorNode(Node):
             state = balance(criteria, row)
             if state is not None:
                 level, message = state
-                assert self.events is not None
-                ongoing = self.events.ongoing()
+                ongoing = self._ongoing
                 if ongoing:  # confirmed events under way
                     message += '; under way: ' + ', '.join(
                         f'{e.kind}{f" ({e.contact})" if e.contact else ""} for '
                         f'{e.duration * 1000:.0f} ms' for e in ongoing)
                     level = max(level, ERROR if ongoing[0].kind == 'fall' else WARN)
                 self.balance_status.set(level, message, now)
+        if full:  # after the outputs: the next sample's inputs are still to come
+            self._find_events()
 
     def _find_events(self) -> None:
         """Hand the rows kept to the event detector."""
-        if self.events is not None and self._event_rows:
-            self._ended(self.events.add(EventRows.join(self._event_rows)))
-        self._event_rows.clear()
-        self._event_row_count = 0
+        rows = self._event_rows
+        if self.events is not None and rows is not None and rows.size:
+            self._ended(self.events.add(rows.take()))
+            self._ongoing = self.events.ongoing()
 
     def _ended(self, events: list[Event]) -> None:
         """Count and log events that ended; /diagnostics carries the counts and the last."""
@@ -458,6 +468,7 @@ class StabilityMonitorNode(Node):
         self._find_events()
         if self.events is not None:
             self._ended(self.events.finish())
+            self._ongoing = []
         response.success = True
         response.message = 'filters, contact states and input histories cleared'
         self.get_logger().info(f'~/reset: {response.message}')
@@ -499,7 +510,8 @@ class StabilityMonitorNode(Node):
         Also say so when joint states stopped coming (the last status would be stale).
         """
         now = self.clock()
-        self._find_events()
+        if now - self._event_rows_since >= EVENT_WAIT:
+            self._find_events()
         if self._last_arrival is not None:
             silent = time.monotonic() - self._last_arrival
             if silent > INPUT_SILENCE:
