@@ -207,6 +207,28 @@ def test_the_node_buffer_gives_the_rows_of_its_batches() -> None:
     assert len(buffer.take()) == 10
 
 
+def test_described_rows_alike_or_with_their_own_margin() -> None:
+    """/diagnostics' text of a row: the same for rows of the same flags and wrench states
+    (remembered), each row's own margin where the text gives one (never remembered)."""
+    from stability_monitor.core.diagnostics import describe
+    from stability_monitor.core.flags import WRENCH_MISSING, ZMP_OUTSIDE
+
+    data = rows(4)
+    data.wrench_state[1:4, 0] = WRENCH_MISSING
+    data.flags[2:4] = ZMP_OUTSIDE
+    data.margins[2, GROUND_POINTS.index('zmp')] = -0.012
+    data.margins[3, GROUND_POINTS.index('zmp')] = -0.034
+    said = [describe(data, i, CONTACTS, balance_too=False) for i in (0, 1, 2, 3, 1, 0)]
+    assert said[0] == said[5] == []
+    assert said[1] == said[4] == [(1, 'left_foot: wrench missing or stale')]
+    assert said[2] == [(1, 'left_foot: wrench missing or stale'),
+                       (1, 'zmp outside the support polygon by 12 mm')]
+    assert said[3] == [(1, 'left_foot: wrench missing or stale'),
+                       (1, 'zmp outside the support polygon by 34 mm')]
+    assert describe(data, 1, ('l', 'r'), balance_too=False) == [
+        (1, 'l: wrench missing or stale')]
+
+
 def test_event_parameters_are_validated() -> None:
     flat = {'contacts': ['foot'], 'foot.frame': 'sole', 'foot.wrench_topic': 'w',
             'foot.sole_vertices': [0.1, 0.05, -0.1, 0.05, -0.1, -0.05, 0.1, -0.05]}
