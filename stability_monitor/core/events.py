@@ -42,6 +42,7 @@ Kinds, with their condition and ``worst`` (the extreme over the span):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -226,9 +227,9 @@ class _Track:
         self.filled = np.zeros(0, dtype=np.int64)
 
     def _extreme(self, a: float, b: float) -> float:
-        if np.isnan(a):
+        if math.isnan(a):
             return b
-        if np.isnan(b):
+        if math.isnan(b):
             return a
         return min(a, b) if self.lowest else max(a, b)
 
@@ -241,6 +242,10 @@ class _Track:
     def add(self, stamps: np.ndarray, states: np.ndarray, values: np.ndarray,
             min_duration_ns: int) -> list[Event]:
         """Take a batch of rows; return the events that are now final."""
+        if (self.open is None and self.pending is None and self.state == 0
+                and not (states > 0).any()):  # nothing held, holds or may merge
+            self.filled = np.zeros(len(states), dtype=np.int64)  # unknown rows keep 0
+            return []
         filled = states.copy()
         unknown = filled < 0
         if unknown.any():  # an unknown row keeps the state before it
@@ -381,26 +386,26 @@ class EventDetector:
             margin = criteria.margins[:, column]
             if point in ('fri', 'zmp'):
                 known = known & ((criteria.flags & OTHERS_UNKNOWN) == 0)
-            return _states(np.nan_to_num(margin, nan=1.0) < 0.0, known), margin
+            return _states(margin < 0.0, known), margin  # NaN: False
         return rows
 
     def _disagree(self, criteria: EventRows, known: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
         distance = np.hypot(criteria.zmp_cop[:, 0], criteria.zmp_cop[:, 1])
         known = known & ((criteria.flags & (ACCELERATION_UNKNOWN | OTHERS_UNKNOWN)) == 0)
-        holds = np.nan_to_num(distance, nan=0.0) > self.params.zmp_cop_distance
+        holds = distance > self.params.zmp_cop_distance  # NaN: False
         return _states(holds, known), distance
 
     def _push(self, criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         force = np.linalg.norm(criteria.external_force, axis=1)
         known = known & ((criteria.flags & (ACCELERATION_UNKNOWN | OTHERS_UNKNOWN)) == 0)
-        return _states(np.nan_to_num(force, nan=0.0) > self.push_force, known), force
+        return _states(force > self.push_force, known), force  # NaN: False
 
     @staticmethod
     def _slip(k: int) -> Rows:
         def rows(criteria: EventRows, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             margin = np.where(criteria.active[:, k], criteria.friction_margin[:, k], np.nan)
-            return _states(np.nan_to_num(margin, nan=1.0) < 0.0, known), margin
+            return _states(margin < 0.0, known), margin  # NaN: False
         return rows
 
     @staticmethod
@@ -414,8 +419,8 @@ class EventDetector:
         margin = criteria.margins[:, GROUND_POINTS.index('gcom')]
         no_ground = (flags & (FLIGHT | NO_SUPPORT)) != 0
         known = known | (no_ground & ((flags & FAILED) == 0))
-        falling = no_ground | (np.nan_to_num(margin, nan=1.0) < 0.0)
-        descending = np.nan_to_num(criteria.com_vz, nan=0.0) < -self.params.fall_speed
+        falling = no_ground | (margin < 0.0)  # a comparison with NaN is False
+        descending = criteria.com_vz < -self.params.fall_speed
         # 1: starts or goes on; 0: not falling; -1: falling but not descending (goes on if
         # started, does not start), or unknown.
         states = np.where(falling & descending, 1, np.where(falling, -1, 0))
