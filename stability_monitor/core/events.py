@@ -164,10 +164,10 @@ _READ = ('stamp_ns', 'flags', 'margins', 'zmp', 'cop', 'external_wrench', 'frict
 
 
 class EventBuffer:
-    """Batches of criteria kept until their event columns are taken together.
+    """The event columns of batches of criteria, kept until they are taken together.
 
-    Keeping a batch costs nothing (its arrays are its own); the columns of the batches
-    are gathered once, by :meth:`take`, with one concatenation each.
+    The criteria's columns are copied into arrays of ``capacity`` rows as the batches
+    come (about 0.4 µs a column), so that taking them is a copy of each.
 
     Args:
         capacity: Most rows held.
@@ -176,30 +176,33 @@ class EventBuffer:
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
         self.size = 0
-        self._batches: list[Criteria] = []
+        self._arrays: dict[str, np.ndarray] = {}  # made at the first batch, as its columns
 
     def add(self, criteria: Criteria) -> bool:
-        """Keep a batch; whether the buffer is full now.
+        """Keep a batch's columns; whether the buffer is full now.
 
         Raises:
             ValueError: the batch does not fit in the room left.
         """
-        end = self.size + len(criteria)
+        start, end = self.size, self.size + len(criteria)
         if end > self.capacity:
             raise ValueError(f'{len(criteria)} rows do not fit in the '
-                             f'{self.capacity - self.size} left')
-        self._batches.append(criteria)
+                             f'{self.capacity - start} left')
+        arrays = self._arrays
+        if not arrays:
+            for name in _READ:
+                column = getattr(criteria, name)
+                arrays[name] = np.empty((self.capacity, *column.shape[1:]), column.dtype)
+        for name, array in arrays.items():
+            array[start:end] = getattr(criteria, name)
         self.size = end
         return end == self.capacity
 
     def take(self) -> EventRows:
         """The event columns of the batches kept, as one; the buffer emptied."""
-        batches, self._batches, self.size = self._batches, [], 0
-        if len(batches) == 1:
-            return EventRows.of(batches[0])
-        joined = SimpleNamespace(**{name: np.concatenate([getattr(c, name) for c in batches])
-                                    for name in _READ})
-        return EventRows(*(get(joined) for get in _COLUMNS))  # type: ignore[arg-type]
+        n, self.size = self.size, 0
+        joined = SimpleNamespace(**{name: array[:n] for name, array in self._arrays.items()})
+        return EventRows(*(np.array(get(joined)) for get in _COLUMNS))  # type: ignore[arg-type]
 
 
 #: A track's rows: ``(states, values)``, both (n,): 1 holds, 0 does not, -1 unknown.

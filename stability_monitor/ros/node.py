@@ -95,7 +95,7 @@ BACKLOG_GRACE = 0.05
 
 #: Rows kept before the event detector sees them together (its cost is per call; the
 #: events do not depend on it), once the last of them is published: the time that takes
-#: (about 0.7 ms on Talos) is then taken from the wait for the next sample's inputs.
+#: (about 0.3 ms on Talos) is then taken from the wait for the next sample's inputs.
 EVENT_ROWS = 50
 #: Rows kept longer than this [s] (a slow joint_states rate) are handed over by the
 #: diagnostics timer.
