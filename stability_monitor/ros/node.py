@@ -104,10 +104,11 @@ EVENT_WAIT = 0.5
 #: Wall-clock seconds without a joint_states message after which /diagnostics says so.
 INPUT_SILENCE = 1.0
 
-#: How often the node looks which output topics have a subscriber [s]. A topic without
-#: one is neither encoded nor published (a volatile topic's message would reach no one):
-#: a new subscriber's first message is at most this much later than its matching.
-SUBSCRIBER_CHECK_PERIOD = 0.005
+#: How often the node looks which output topics have a subscriber [s]: 25 publishers
+#: at ~1 us each. A topic without one is neither encoded nor published (a volatile
+#: topic's message would reach no one): a new subscriber's first message comes at most
+#: this much after its matching.
+SUBSCRIBER_CHECK_PERIOD = 0.02
 
 
 def keeping_up(handed: tuple[int, int] | None, newest: tuple[int, int]) -> bool:
@@ -433,20 +434,23 @@ class StabilityMonitorNode(Node):
         if now >= self._next_check_ns:
             self._next_check_ns = now + round(SUBSCRIBER_CHECK_PERIOD * 1e9)
             self._check_subscribers()
-        stamps = criteria.stamp_ns[rows].tolist()
-        encoder = self._encoder
         live, live_streams = self._live, self._live_streams
+        markers_period = self.markers_period_ns if self._markers_live else 0
+        if not (live or self._polygon_live or markers_period):
+            return  # no one listens
+        stamps = criteria.stamp_ns.tolist()
+        encoder = self._encoder
         if live:
-            for row, stamp in zip(rows, stamps, strict=True):
-                head = encoder.head(stamp)
+            for row in rows:
+                head = encoder.head(stamps[row])
                 for values, (_, publisher) in zip(row_values(criteria, row, live_streams),
                                                   live, strict=True):
                     if values is not None:
                         publisher.publish(head + encoder.body(values))
-        markers_period = self.markers_period_ns if self._markers_live else 0
         if not (self._polygon_live or markers_period):
             return
-        for row, stamp in zip(rows, stamps, strict=True):
+        for row in rows:
+            stamp = stamps[row]
             points = polygon_points(criteria, row)
             if points is not None and self._polygon_live:
                 self._polygon_pub.publish(encoder.polygon(stamp, points))
