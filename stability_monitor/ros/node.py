@@ -93,10 +93,11 @@ MAX_BATCH = 32
 #: after this much more [s].
 BACKLOG_GRACE = 0.05
 
-#: Rows kept before the event detector sees them together (its cost is per call; the
-#: events do not depend on it), once the last of them is published: the time that takes
-#: (about 0.3 ms on Talos) is then taken from the wait for the next sample's inputs.
-EVENT_ROWS = 50
+#: Rows kept before the event detector sees them together (its cost is per call, about
+#: 0.3 ms on Talos; the events do not depend on it), once the last of them is published:
+#: that time is then taken from the wait for the next sample's inputs. At 1 kHz, five
+#: times a second; the balance status's events under way are as old as that.
+EVENT_ROWS = 200
 #: Rows kept longer than this [s] (a slow joint_states rate) are handed over by the
 #: diagnostics timer.
 EVENT_WAIT = 0.5
