@@ -199,7 +199,9 @@ def test_two_statuses_that_do_not_flap(make_node) -> None:
     balance = recorder.published[-1].status[1]
     assert balance.level[0] == 1
     assert balance.message.startswith('at risk: zram outside the support polygon by')
-    assert '; under way: zram_outside for ' in balance.message  # the events, confirmed
+    # The events under way, once confirmed (the detector sees 200 rows at a time): in the
+    # status the next /diagnostics carries.
+    assert '; under way: zram_outside for ' in node.balance_status.message
 
 
 class _Counting:
