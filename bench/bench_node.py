@@ -247,7 +247,7 @@ def main() -> None:
                 r = measure(kind, rate, args.seconds, urdf, params, frames,
                             joints_first=first)
                 label = {'relay': 'relay', 'relay_io': "relay, the monitor's inputs and "
-                         'outputs'}.get(kind, f'{kind}, joint state '
+                         'published outputs'}.get(kind, f'{kind}, joint state '
                                               f'{"first" if first else "last"}')
                 print(_row(label, rate, r), flush=True)
     finally:

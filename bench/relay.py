@@ -7,13 +7,16 @@ subscriptions, hand CDR decode/encode), doing no work:
 * ``relay.py --same-io CONTACT...``: the monitor's inputs (``joint_states``, ``odom``, each
   contact's ``wrench``, all decoded) and outputs (every topic the monitor publishes per
   sample, ``support_polygon`` last, each a pre-serialized message with the joint state's
-  stamp written in): what rclpy and DDS cost for the monitor's traffic alone.
+  stamp written in), published as the monitor publishes them: on the topics that have a
+  subscriber, looked up every 20 ms (``--every-topic``: on all of them). What rclpy and
+  DDS cost for the monitor's traffic alone.
 """
 
 from __future__ import annotations
 
 import argparse
 import struct
+import time
 
 import numpy as np
 import rclpy
@@ -41,7 +44,7 @@ from stability_monitor.ros.qos import SENSOR_QOS, STREAM_QOS
 _STAMP = struct.Struct('<iI')
 
 
-def _same_io(node: rclpy.node.Node, contacts: list[str]) -> None:
+def _same_io(node: rclpy.node.Node, contacts: list[str], every_topic: bool) -> None:
     """The monitor's subscriptions and per-sample publications, without its work."""
     decode = JointStateDecoder()
     encoder = StampedEncoder('world')
@@ -58,10 +61,17 @@ def _same_io(node: rclpy.node.Node, contacts: list[str]) -> None:
     outputs.append((node.create_publisher(PolygonStamped, f'~/{POLYGON_TOPIC}', STREAM_QOS),
                     polygon))
 
+    live = list(outputs)
+    next_check = [0]
+
     def joints(raw: bytes) -> None:
         sample = decode(raw)
+        now = time.monotonic_ns()
+        if not every_topic and now >= next_check[0]:
+            next_check[0] = now + 20_000_000
+            live[:] = [(p, m) for p, m in outputs if p.get_subscription_count()]
         stamp = _STAMP.pack(sample.stamp_ns // 1_000_000_000, sample.stamp_ns % 1_000_000_000)
-        for publisher, message in outputs:
+        for publisher, message in live:
             message[4:12] = stamp
             publisher.publish(bytes(message))
 
@@ -76,11 +86,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--same-io', nargs='+', metavar='CONTACT',
                         help="the monitor's inputs and outputs for these contacts")
+    parser.add_argument('--every-topic', action='store_true',
+                        help='with --same-io: publish every output, subscribed or not')
     args = parser.parse_args()
     rclpy.init()
     node = rclpy.create_node('relay_io' if args.same_io else 'relay')
     if args.same_io:
-        _same_io(node, args.same_io)
+        _same_io(node, args.same_io, args.every_topic)
     else:
         decode = JointStateDecoder()
         encoder = StampedEncoder('world')
