@@ -105,6 +105,10 @@ EVENT_WAIT = 0.5
 #: Wall-clock seconds without a joint_states message after which /diagnostics says so.
 INPUT_SILENCE = 1.0
 
+#: While a joint state waits for its cycle's wrenches or odometry, the node looks for
+#: them this often [s]: those inputs do not wake the executor (see ``_take_inputs``).
+INPUT_POLL = 0.0001
+
 #: How often the node looks which output topics have a subscriber [s]: 25 publishers
 #: at ~1 us each. A topic without one is neither encoded nor published (a volatile
 #: topic's message would reach no one): a new subscriber's first message comes at most
@@ -160,6 +164,7 @@ class StabilityMonitorNode(Node):
         self.monitor: StabilityMonitor | None = None
         self.session: InputSession | None = None
         self._decoder = InputDecoder()
+        self._taken: list[Any] = []  # input subscriptions the node takes itself
         self._encoder = StampedEncoder(self.params.world_frame)
         self._arrived = 0  # joint_states messages received
         self._rows = 0  # measured rows handed over by the session
@@ -249,14 +254,10 @@ class StabilityMonitorNode(Node):
         gc.collect()
         gc.freeze()
         if params.base.source == 'odometry':
-            self.create_subscription(Odometry, params.base.odometry_topic, self._on_odometry,
-                                     copy(SENSOR_QOS), raw=True,
-                                     qos_overriding_options=_OVERRIDABLE)
+            self._taken_input(Odometry, params.base.odometry_topic, self._on_odometry)
         for contact in params.contacts:
-            self.create_subscription(
-                WrenchStamped, contact.wrench_topic,
-                lambda raw, name=contact.name: self._on_wrench(name, raw), copy(SENSOR_QOS),
-                raw=True, qos_overriding_options=_OVERRIDABLE)
+            self._taken_input(WrenchStamped, contact.wrench_topic,
+                              lambda raw, name=contact.name: self._on_wrench(name, raw))
         # joint_states last: once it is matched, everything a sample needs is.
         self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
                                  copy(SENSOR_QOS), raw=True,
@@ -275,6 +276,34 @@ class StabilityMonitorNode(Node):
             self.get_logger().error(self.inputs_status.message)
 
     # ------------------------------------------------------------------ inputs
+    def _taken_input(self, msg_type: type, topic: str, handler: Any) -> None:
+        """Subscribe to an input the node takes itself (:meth:`_take_inputs`).
+
+        The executor is not told of it: each message it tells of wakes the node (some
+        25 µs of CPU), and a control cycle's wrenches and odometry come with its joint
+        state. The subscription is the node's as any other (its QoS overrides, remaps and
+        graph entry); it is destroyed with the node.
+        """
+        subscription = self.create_subscription(msg_type, topic, handler, copy(SENSOR_QOS),
+                                                raw=True, qos_overriding_options=_OVERRIDABLE)
+        self._subscriptions.remove(subscription)  # out of the executor's sight
+        self._taken.append(subscription)
+
+    def _take_inputs(self) -> None:
+        """Hand every wrench and odometry message that has come to its callback."""
+        for subscription in self._taken:
+            handle = subscription.handle
+            with handle:
+                while (taken := handle.take_message(subscription.msg_type, True)) is not None:
+                    subscription.callback(taken[0])
+
+    def destroy_node(self) -> None:
+        """Destroy the node, with the input subscriptions it takes itself."""
+        for subscription in self._taken:
+            subscription.destroy()
+        self._taken.clear()
+        super().destroy_node()
+
     def _throttled(self, key: str, text: str, period: float = 2.0) -> None:
         now = time.monotonic()
         if now - self._last_log.get(key, -math.inf) >= period:
@@ -316,6 +345,7 @@ class StabilityMonitorNode(Node):
             self._hand_over()
 
     def _on_joints(self, raw: bytes) -> None:
+        self._take_inputs()  # the cycle's wrenches and odometry first, if they have come
         if self.session is not None:
             self._arrived += 1
             self._last_arrival = time.monotonic()
@@ -354,10 +384,11 @@ class StabilityMonitorNode(Node):
         deadline = session.deadline_ns()
         if deadline is None:
             return 0.2
-        return max(0.0, (deadline - time.monotonic_ns()) * 1e-9)
+        return min(INPUT_POLL, max(0.0, (deadline - time.monotonic_ns()) * 1e-9))
 
     def poll(self) -> None:
-        """Measure the joint states that have waited ``sync_timeout`` for their inputs."""
+        """Take the inputs that have come; measure the joint states past their wait."""
+        self._take_inputs()
         if self.session is not None and self.session.waiting:
             self.session.poll(time.monotonic_ns())
 
@@ -514,6 +545,7 @@ class StabilityMonitorNode(Node):
 
         Also say so when joint states stopped coming (the last status would be stale).
         """
+        self._take_inputs()  # when joint states stop, the others still come
         now = self.clock()
         if now - self._event_rows_since >= EVENT_WAIT:
             self._find_events()
