@@ -400,26 +400,31 @@ class StabilityMonitorNode(Node):
     def _on_rows(self, criteria: Criteria, arrivals: list[int]) -> None:
         monitor = self.monitor
         assert monitor is not None
+        n = len(arrivals)  # the rows
         self._handed = (int(criteria.stamp_ns[-1]), arrivals[-1])
         first = self._rows
-        self._rows += len(criteria)
+        self._rows += n
         rows = self._event_rows
         assert rows is not None
-        if rows.size + len(criteria) > rows.capacity:
+        if rows.size + n > rows.capacity:
             self._find_events()
         if not rows.size:
             self._event_rows_since = self.clock()
         full = rows.add(criteria)
-        keep = [i for i in range(len(criteria)) if (first + i) % self.params.publish_every == 0]
+        every = self.params.publish_every
+        keep = list(range(n)) if every == 1 else [i for i in range(n)
+                                                   if (first + i) % every == 0]
         if keep:
             self._publish(criteria, keep)
             self._published += len(keep)
             row = keep[-1]
             now = self.clock()
             diagnostics = describe(criteria, row, monitor.contact_names, balance_too=False)
-            level = max((lvl for lvl, _ in diagnostics), default=OK)
-            self.inputs_status.set(level, '; '.join(m for _, m in diagnostics) or 'running',
-                                   now)
+            if diagnostics:
+                self.inputs_status.set(max(level for level, _ in diagnostics),
+                                       '; '.join(message for _, message in diagnostics), now)
+            else:
+                self.inputs_status.set(OK, 'running', now)
             state = balance(criteria, row)
             if state is not None:
                 level, message = state
