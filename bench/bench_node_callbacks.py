@@ -7,7 +7,9 @@ its callbacks the raw messages of an 8 s, 1 kHz bag (``bench_analyze.py``'s, cac
 log order, and every row is computed and published when its inputs have come, as a node
 that keeps up does (``node.keeping_up`` forced true: fed faster than real time, the node
 would take the rows for a backlog and compute them together). It reports the CPU time a
-sample, the fastest of ``--rounds`` passes over the bag.
+sample, the fastest of ``--rounds`` passes over the bag. The wrench and odometry
+messages go to their callbacks directly: the node's own takes from those subscriptions
+(at each joint state) find them empty, and the wake-ups they save live are not seen.
 
 The node publishes only the outputs that have a subscriber: none by default (its
 computation alone); ``--subscribe support_polygon com ...`` subscribes to those (in this
