@@ -269,3 +269,60 @@ def test_outputs_published_to_subscribed_topics_only(make_node) -> None:
         assert published(15, 5) == {'/stability_monitor/support_polygon': 5}
     finally:
         reader.destroy_node()
+
+
+def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
+    """The wrench and odometry subscriptions do not wake the executor (it does not know
+    them): the node takes what came over DDS when the joint state comes, so the sample
+    has its cycle's wrenches; without a joint state the diagnostics timer takes them."""
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+
+    from stability_monitor.ros.qos import STREAM_QOS
+
+    node = make_node('--params-file', str(PARAMS))
+    assert len(node._taken) == 3  # odometry, then the contacts
+    assert not set(node._taken) & set(node.subscriptions)
+    robot = node.monitor.robot
+    names = robot.joint_names
+    writer = rclpy.create_node('writer', context=node.context)
+    topics = {'left': (WrenchStamped, '/left_foot/wrench'),
+              'right': (WrenchStamped, '/right_foot/wrench'), 'odom': (Odometry, '/odom')}
+    publishers = {key: writer.create_publisher(kind, topic, STREAM_QOS)
+                  for key, (kind, topic) in topics.items()}
+    try:
+        deadline = time.monotonic() + 10
+        while (any(p.get_subscription_count() == 0 for p in publishers.values())
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+        normal = robot.mass * 9.81 / 2
+        for k in range(5):
+            stamp = 1_000_000_000 + k * 1_000_000
+            for side in ('left', 'right'):
+                publishers[side].publish(messages.wrench_stamped(
+                    stamp, f'{side}_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
+            publishers['odom'].publish(messages.odometry(
+                stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
+                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+            time.sleep(0.05)  # delivered to the node's subscriptions, not yet taken
+            node._on_joints(messages.joint_state(
+                stamp, names, np.array([STANDING.get(n, 0.0) for n in names]),
+                np.zeros(len(names))))
+            node.flush()
+        assert node.session.measured == 5
+        assert node.session.timed_out == 0  # every input of each cycle was there
+        assert node.inputs_status.level == 0, node.inputs_status.message
+        stamp = 1_000_000_000 + 5 * 1_000_000
+        publishers['left'].publish(messages.wrench_stamped(
+            stamp, 'left_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
+        time.sleep(0.05)
+        node._on_diagnostics_timer()
+        left = node._taken[1]
+        with left.handle:
+            assert left.handle.take_message(left.msg_type, True) is None  # taken
+    finally:
+        writer.destroy_node()
+

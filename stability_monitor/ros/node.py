@@ -286,8 +286,12 @@ class StabilityMonitorNode(Node):
         """
         subscription = self.create_subscription(msg_type, topic, handler, copy(SENSOR_QOS),
                                                 raw=True, qos_overriding_options=_OVERRIDABLE)
-        self._subscriptions.remove(subscription)  # out of the executor's sight
-        self._taken.append(subscription)
+        # Out of the executor's sight (rclpy's list of the node's subscriptions); an rclpy
+        # that keeps them elsewhere leaves the executor to wake for it, as for any other.
+        owned = getattr(self, '_subscriptions', [])
+        if subscription in owned and hasattr(subscription.handle, 'take_message'):
+            owned.remove(subscription)
+            self._taken.append(subscription)
 
     def _take_inputs(self) -> None:
         """Hand every wrench and odometry message that has come to its callback."""
