@@ -282,7 +282,9 @@ class StabilityMonitorNode(Node):
         The executor is not told of it: each message it tells of wakes the node (some
         25 µs of CPU), and a control cycle's wrenches and odometry come with its joint
         state. The subscription is the node's as any other (its QoS overrides, remaps and
-        graph entry); it is destroyed with the node.
+        graph entry); it is destroyed with the node. Its messages are taken at each joint
+        state, by :meth:`poll` (which the node's loop, :func:`.spinner.spin_monitor`,
+        calls every INPUT_POLL while a joint state waits) and by the diagnostics timer.
         """
         subscription = self.create_subscription(msg_type, topic, handler, copy(SENSOR_QOS),
                                                 raw=True, qos_overriding_options=_OVERRIDABLE)
@@ -304,7 +306,7 @@ class StabilityMonitorNode(Node):
     def destroy_node(self) -> None:
         """Destroy the node, with the input subscriptions it takes itself."""
         for subscription in self._taken:
-            subscription.destroy()
+            self.destroy_subscription(subscription)
         self._taken.clear()
         super().destroy_node()
 
