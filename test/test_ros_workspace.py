@@ -326,3 +326,31 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
     finally:
         writer.destroy_node()
 
+
+
+def test_a_waiting_joint_state_is_looked_after_often_then_less(make_node) -> None:
+    """A joint state waiting for its cycle's wrenches: the node's loop looks for them every
+    0.1 ms at first, then ever less often (a dropped wrench costs a few wake-ups, not one
+    every 0.1 ms for the whole ``sync_timeout``), never past the joint state's wait."""
+    import time
+
+    from stability_monitor.ros.node import INPUT_BACKOFF, INPUT_POLL
+
+    node = make_node('--params-file', str(PARAMS), '-p', 'sync_timeout:=0.05')
+    names = node.monitor.robot.joint_names
+    came = time.monotonic()
+    node._on_joints(messages.joint_state(1_000_000_000, names, np.zeros(len(names)),
+                                         np.zeros(len(names))))
+    assert node.session.waiting == 1  # no wrench nor odometry yet
+    first = node.wait_time()
+    if time.monotonic() - came < INPUT_BACKOFF:  # (unless this machine stalled)
+        assert first == pytest.approx(INPUT_POLL)
+    time.sleep(2 * INPUT_BACKOFF)
+    later, waited = node.wait_time(), time.monotonic() - came
+    assert later == pytest.approx(min(waited, 0.05 - waited), abs=0.0005)
+    assert later > INPUT_POLL
+    time.sleep(max(0.0, 0.05 - (time.monotonic() - came)) + 0.001)
+    assert node.wait_time() == 0.0  # its wait is over: the loop measures it now
+    node.poll()
+    assert node.session.waiting == 0
+    assert node.session.timed_out == 1

@@ -106,8 +106,10 @@ EVENT_WAIT = 0.5
 INPUT_SILENCE = 1.0
 
 #: While a joint state waits for its cycle's wrenches or odometry, the node looks for
-#: them this often [s]: those inputs do not wake the executor (see ``_take_inputs``).
+#: them this often [s] (those inputs do not wake the executor, see ``_take_inputs``);
+#: once it has waited INPUT_BACKOFF [s], at twice the time it has waited.
 INPUT_POLL = 0.0001
+INPUT_BACKOFF = 0.0005
 
 #: How often the node looks which output topics have a subscriber [s]: 25 publishers
 #: at ~1 us each. A topic without one is neither encoded nor published (a volatile
@@ -195,8 +197,8 @@ class StabilityMonitorNode(Node):
                                                   qos_overriding_options=_OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', 10)
-        # The outputs that have a subscriber (or keep messages for late ones), looked up
-        # every SUBSCRIBER_CHECK_PERIOD while samples are published.
+        # The outputs that have a subscriber, looked up every SUBSCRIBER_CHECK_PERIOD
+        # while samples are published.
         self._live: list[Any] = []
         self._live_streams: list[Any] = []  # row_values' order
         self._polygon_live = self._markers_live = False
@@ -284,7 +286,8 @@ class StabilityMonitorNode(Node):
         state. The subscription is the node's as any other (its QoS overrides, remaps and
         graph entry); it is destroyed with the node. Its messages are taken at each joint
         state, by :meth:`poll` (which the node's loop, :func:`.spinner.spin_monitor`,
-        calls every INPUT_POLL while a joint state waits) and by the diagnostics timer.
+        calls when :meth:`wait_time` has passed while a joint state waits) and by the
+        diagnostics timer.
         """
         subscription = self.create_subscription(msg_type, topic, handler, copy(SENSOR_QOS),
                                                 raw=True, qos_overriding_options=_OVERRIDABLE)
@@ -390,7 +393,12 @@ class StabilityMonitorNode(Node):
         deadline = session.deadline_ns()
         if deadline is None:
             return 0.2
-        return min(INPUT_POLL, max(0.0, (deadline - time.monotonic_ns()) * 1e-9))
+        # Look for the waiting joint state's inputs every INPUT_POLL, after INPUT_BACKOFF
+        # at twice the time it has waited (a dropped wrench: a few looks, not one a poll).
+        now = time.monotonic_ns()
+        waited = (now - deadline) * 1e-9 + self.params.sync_timeout
+        poll = INPUT_POLL if waited < INPUT_BACKOFF else waited
+        return max(0.0, min(poll, (deadline - now) * 1e-9))
 
     def poll(self) -> None:
         """Take the inputs that have come; measure the joint states past their wait."""
