@@ -128,8 +128,8 @@ class EventRows:
     """The columns of :class:`~.criteria.Criteria` the events are found from (copies).
 
     The node keeps its batches for a few hundred rows (:class:`EventBuffer`) and hands
-    their columns over together: the detector's cost is per call (about 0.3 ms, from 1
-    row to 200 on Talos), and the events do not depend on the batches.
+    their columns over together: the detector's cost is mostly per call (on Talos 0.13
+    ms a call of 50 rows, 0.16 ms of 200), and the events do not depend on the batches.
     """
 
     stamp_ns: np.ndarray  # (n,)
@@ -167,7 +167,8 @@ class EventBuffer:
     """The event columns of batches of criteria, kept until they are taken together.
 
     The criteria's columns are copied into arrays of ``capacity`` rows as the batches
-    come (about 0.4 µs a column), so that taking them is a copy of each.
+    come (ten copies, about 7.5 µs for a batch of one), so that taking them is a copy of
+    each, not a concatenation of every batch's.
 
     Args:
         capacity: Most rows held.
