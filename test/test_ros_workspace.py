@@ -14,7 +14,7 @@ import yaml
 pytest.importorskip('rclpy')
 
 from helpers import PARAMS
-from ros_helpers import FakeClock, new_domain, ros_env
+from ros_helpers import FakeClock, new_domain, node_process, ros_env
 from stability_monitor.core import load_params
 from stability_monitor.io import messages
 from stability_monitor.sim.humanoid import STANDING
@@ -285,7 +285,8 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
 
     node = make_node('--params-file', str(PARAMS))
     assert len(node._taken) == 3  # odometry, then the contacts
-    assert not set(node._taken) & set(node.subscriptions)
+    taken = [entry.subscription for entry in node._taken]
+    assert not set(taken) & set(node.subscriptions)
     robot = node.monitor.robot
     names = robot.joint_names
     writer = rclpy.create_node('writer', context=node.context)
@@ -318,11 +319,64 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
         stamp = 1_000_000_000 + 5 * 1_000_000
         publishers['left'].publish(messages.wrench_stamped(
             stamp, 'left_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
-        time.sleep(0.05)
+        time.sleep(0.1)  # joint states silent: the timer takes the inputs
         node._on_diagnostics_timer()
-        left = node._taken[1]
+        left = taken[1]
         with left.handle:
             assert left.handle.take_message(left.msg_type, True) is None  # taken
+        node.destroy_node()  # its inputs' readers go with it
+        deadline = time.monotonic() + 10
+        while (writer.count_subscribers('/left_foot/wrench')
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
+        assert writer.count_subscribers('/left_foot/wrench') == 0
+    finally:
+        writer.destroy_node()
+
+
+def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
+    """A node that fell 150 cycles behind (its queued joint states' callbacks run back to
+    back) pairs each with its own cycle's wrenches and odometry, though the pairing keeps
+    64 messages an input: it takes them from their queues cycle by cycle."""
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+
+    from stability_monitor.ros.qos import STREAM_QOS
+
+    node = make_node('--params-file', str(PARAMS))
+    names = node.monitor.robot.joint_names
+    writer = rclpy.create_node('writer', context=node.context)
+    publishers = {'left': writer.create_publisher(WrenchStamped, '/left_foot/wrench',
+                                                  STREAM_QOS),
+                  'right': writer.create_publisher(WrenchStamped, '/right_foot/wrench',
+                                                   STREAM_QOS),
+                  'odom': writer.create_publisher(Odometry, '/odom', STREAM_QOS)}
+    try:
+        deadline = time.monotonic() + 10
+        while (any(p.get_subscription_count() == 0 for p in publishers.values())
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+        normal = node.monitor.robot.mass * 9.81 / 2
+        stamps = [1_000_000_000 + k * 1_000_000 for k in range(150)]
+        for stamp in stamps:
+            for side in ('left', 'right'):
+                publishers[side].publish(messages.wrench_stamped(
+                    stamp, f'{side}_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
+            publishers['odom'].publish(messages.odometry(
+                stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
+                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+        time.sleep(0.5)  # all in the node's queues
+        position = np.array([STANDING.get(n, 0.0) for n in names])
+        for stamp in stamps:
+            node._on_joints(messages.joint_state(stamp, names, position,
+                                                 np.zeros(len(names))))
+        node.session.finish()
+        assert node.session.measured == 150
+        assert node.session.timed_out == 0
+        assert node._errors == {}
     finally:
         writer.destroy_node()
 
@@ -354,3 +408,21 @@ def test_a_waiting_joint_state_is_looked_after_often_then_less(make_node) -> Non
     node.poll()
     assert node.session.waiting == 0
     assert node.session.timed_out == 1
+
+
+def test_a_short_input_queue_is_warned_of(tmp_path: Path) -> None:
+    """A QoS override that makes a taken input's queue shorter than the pairing's history
+    starts the node with a warning naming the topic (its messages wait in that queue)."""
+    document = yaml.safe_load(PARAMS.read_text())
+    section = document['stability_monitor']['ros__parameters']
+    section['robot_description_file'] = str(Path(load_params(PARAMS).robot_description_file))
+    section['qos_overrides'] = {'/left_foot/wrench': {'subscription': {'depth': 1}}}
+    path = tmp_path / 'short_queue.yaml'
+    path.write_text(yaml.safe_dump(document))
+    node = node_process(path, new_domain())
+    try:
+        node.wait_for_line('monitoring 23 joints')
+    finally:
+        node.stop()
+    assert '/left_foot/wrench: queue depth 1 (a QoS override)' in node.text, node.text
+    assert '/right_foot/wrench: queue depth' not in node.text

@@ -15,8 +15,9 @@ import gc
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from copy import copy
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -110,12 +112,39 @@ INPUT_SILENCE = 1.0
 #: once it has waited INPUT_BACKOFF [s], at twice the time it has waited.
 INPUT_POLL = 0.0001
 INPUT_BACKOFF = 0.0005
+#: At a joint state stamped ``t``, the node hands the pairing the other inputs' messages
+#: stamped up to ``t`` plus this [s] and keeps the first later one for the next joint
+#: state: a node running a backlog takes its queued messages cycle by cycle, within the
+#: pairing's history of each input (64 messages). A message stamped more than
+#: INPUT_JUMP later is handed over at once (a time jump back: a bag's loop).
+INPUT_AHEAD = 0.005
+INPUT_JUMP = 1.0
+#: The diagnostics timer takes the other inputs only when joint states have not come for
+#: this long [s] (a backlog's inputs are taken cycle by cycle).
+INPUT_IDLE = 0.05
 
 #: How often the node looks which output topics have a subscriber [s]: 25 publishers
 #: at ~1 us each. A topic without one is neither encoded nor published (a volatile
 #: topic's message would reach no one): a new subscriber's first message comes at most
 #: this much after its matching.
 SUBSCRIBER_CHECK_PERIOD = 0.02
+
+
+#: The shortest queue of a taken input that rides out a backlog the pairing can hold.
+TAKEN_DEPTH = 64
+INPUT_AHEAD_NS = round(INPUT_AHEAD * 1e9)
+INPUT_JUMP_NS = round(INPUT_JUMP * 1e9)
+
+
+@dataclass
+class _TakenInput:
+    """An input subscription the node takes itself, and how its messages are used."""
+
+    subscription: Any
+    decode: Callable[[bytes], Any]  # raw message -> sample (raises CdrError)
+    add: Callable[[Any, int], None]  # (sample, arrival [ns]) into the pairing
+    category: str  # what an undecodable message counts as
+    held: Any = None  # a decoded message stamped after the last limit
 
 
 def keeping_up(handed: tuple[int, int] | None, newest: tuple[int, int]) -> bool:
@@ -255,11 +284,18 @@ class StabilityMonitorNode(Node):
         # out of the collector's sight, so that its full collections stay short.
         gc.collect()
         gc.freeze()
+        session = self.session
         if params.base.source == 'odometry':
-            self._taken_input(Odometry, params.base.odometry_topic, self._on_odometry)
+            self._taken_input(Odometry, params.base.odometry_topic, self._on_odometry,
+                              self._decoder.odometry, session.add_odometry,
+                              'odometry message dropped')
         for contact in params.contacts:
-            self._taken_input(WrenchStamped, contact.wrench_topic,
-                              lambda raw, name=contact.name: self._on_wrench(name, raw))
+            self._taken_input(
+                WrenchStamped, contact.wrench_topic,
+                lambda raw, name=contact.name: self._on_wrench(name, raw),
+                self._decoder.wrench,
+                lambda wrench, now, name=contact.name: session.add_wrench(name, wrench, now),
+                f'{contact.name} wrench message dropped')
         # joint_states last: once it is matched, everything a sample needs is.
         self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
                                  copy(SENSOR_QOS), raw=True,
@@ -278,7 +314,8 @@ class StabilityMonitorNode(Node):
             self.get_logger().error(self.inputs_status.message)
 
     # ------------------------------------------------------------------ inputs
-    def _taken_input(self, msg_type: type, topic: str, handler: Any) -> None:
+    def _taken_input(self, msg_type: type, topic: str, handler: Any, decode: Any, add: Any,
+                     category: str) -> None:
         """Subscribe to an input the node takes itself (:meth:`_take_inputs`).
 
         The executor is not told of it: each message it tells of wakes the node (some
@@ -296,21 +333,49 @@ class StabilityMonitorNode(Node):
         owned = getattr(self, '_subscriptions', [])
         if subscription in owned and hasattr(subscription.handle, 'take_message'):
             owned.remove(subscription)
-            self._taken.append(subscription)
+            self._taken.append(_TakenInput(subscription, decode, add, category))
+            qos = subscription.qos_profile
+            if qos.history == HistoryPolicy.KEEP_LAST and qos.depth < TAKEN_DEPTH:
+                self.get_logger().warning(
+                    f'{subscription.topic_name}: queue depth {qos.depth} (a QoS override): '
+                    'the node takes these messages when a joint state comes, so a node '
+                    f'that falls behind loses them from a queue shorter than {TAKEN_DEPTH}')
 
-    def _take_inputs(self) -> None:
-        """Hand every wrench and odometry message that has come to its callback."""
-        for subscription in self._taken:
-            handle = subscription.handle
+    def _take_inputs(self, until_ns: int | None = None) -> None:
+        """Hand the pairing the wrench and odometry messages that have come.
+
+        With ``until_ns``, only those stamped up to it (and those a time jump later);
+        the first later one of each input is kept for the next call.
+        """
+        now = time.monotonic_ns()
+        added = False
+        for entry in self._taken:
+            held = entry.held
+            handle = entry.subscription.handle
             with handle:
-                while (taken := handle.take_message(subscription.msg_type, True)) is not None:
-                    subscription.callback(taken[0])
+                while True:
+                    if held is None:
+                        taken = handle.take_message(entry.subscription.msg_type, True)
+                        if taken is None:
+                            break
+                        held = self._decoded(entry.decode, taken[0], entry.category)
+                        if held is None:
+                            continue
+                    if (until_ns is not None
+                            and until_ns < held.stamp_ns < until_ns + INPUT_JUMP_NS):
+                        break  # a later cycle's: for the joint state it belongs to
+                    entry.add(held, now)
+                    held = None
+                    added = True
+            entry.held = held
+        if added:
+            self._hand_over()
 
     def destroy_node(self) -> None:
         """Destroy the node, with the input subscriptions it takes itself."""
-        for subscription in self._taken:
-            self.destroy_subscription(subscription)
-        self._taken.clear()
+        if self._taken:  # back in rclpy's list: destroyed with their event handlers
+            self._subscriptions.extend(entry.subscription for entry in self._taken)
+            self._taken.clear()
         super().destroy_node()
 
     def _throttled(self, key: str, text: str, period: float = 2.0) -> None:
@@ -354,12 +419,13 @@ class StabilityMonitorNode(Node):
             self._hand_over()
 
     def _on_joints(self, raw: bytes) -> None:
-        self._take_inputs()  # the cycle's wrenches and odometry first, if they have come
         if self.session is not None:
             self._arrived += 1
             self._last_arrival = time.monotonic()
         joints = self._decoded(self._decoder.joints, raw, 'joint_states message dropped')
         if joints is not None:
+            # The cycle's wrenches and odometry first, those that have come.
+            self._take_inputs(joints.stamp_ns + INPUT_AHEAD_NS)
             self.session.add_joint_state(joints, time.monotonic_ns())
             self._hand_over()
 
@@ -564,7 +630,8 @@ class StabilityMonitorNode(Node):
 
         Also say so when joint states stopped coming (the last status would be stale).
         """
-        self._take_inputs()  # when joint states stop, the others still come
+        if self._last_arrival is None or time.monotonic() - self._last_arrival > INPUT_IDLE:
+            self._take_inputs()  # joint states stopped: the others may still come
         now = self.clock()
         if now - self._event_rows_since >= EVENT_WAIT:
             self._find_events()
