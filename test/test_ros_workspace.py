@@ -373,8 +373,20 @@ def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
         for stamp in stamps:
             node._on_joints(messages.joint_state(stamp, names, position,
                                                  np.zeros(len(names))))
+        # Then a later cycle's inputs, and the bag loops back to its start: the later
+        # ones do not hold up the new pass's.
+        for stamp in (stamps[-1] + 50_000_000, stamps[0]):
+            for side in ('left', 'right'):
+                publishers[side].publish(messages.wrench_stamped(
+                    stamp, f'{side}_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
+            publishers['odom'].publish(messages.odometry(
+                stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
+                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+        time.sleep(0.3)
+        node._on_joints(messages.joint_state(stamps[0], names, position,
+                                             np.zeros(len(names))))
         node.session.finish()
-        assert node.session.measured == 150
+        assert node.session.measured == 151
         assert node.session.timed_out == 0
         assert node._errors == {}
     finally:

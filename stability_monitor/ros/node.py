@@ -116,9 +116,10 @@ INPUT_BACKOFF = 0.0005
 #: stamped up to ``t`` plus this [s] and keeps the first later one for the next joint
 #: state: a node running a backlog takes its queued messages cycle by cycle, within the
 #: pairing's history of each input (64 messages). A message stamped more than
-#: INPUT_JUMP later is handed over at once (a time jump back: a bag's loop).
+#: INPUT_JUMP later still is handed over at once (a time jump back, a bag's loop; or an
+#: input whose clock leads the joint states' by that much: paired as it comes).
 INPUT_AHEAD = 0.005
-INPUT_JUMP = 1.0
+INPUT_JUMP = 0.1
 #: The diagnostics timer takes the other inputs only when joint states have not come for
 #: this long [s] (a backlog's inputs are taken cycle by cycle).
 INPUT_IDLE = 0.05
