@@ -158,13 +158,17 @@ def test_every_sample_processed_without_loss(run: str, request: pytest.FixtureRe
     print(f'{len(received)} of {len(expected)} samples received')
     counters = [{kv.key: kv.value for kv in st.values} for raw in messages['/diagnostics']
                 for st in TYPESTORE.deserialize_cdr(
-                    bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray').status]
+                    bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray').status
+                if st.name.endswith(': inputs')]
     if counters:
         print('node counters at its last diagnostics:', counters[-1])
     missing = sorted(expected - set(received))
     if missing:
         print(f'missing from {(missing[0] - min(expected)) * 1e-9:.3f} s to '
               f'{(missing[-1] - min(expected)) * 1e-9:.3f} s')
+        if run == 'live_run':  # what the node said of its inputs
+            print('\n'.join(line for line in result[-1].output
+                            if 'skipped' in line or 'dropped' in line or 'WARN' in line))
     assert set(received) == expected
 
 
