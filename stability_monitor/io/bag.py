@@ -126,12 +126,11 @@ class _Rosbags:
         self.damage = ''  # only intact bags come here
         self.reader: Any = None
         self.fast = _IndexedMcap.of(bag_dir)
-        if self.fast is not None and self.fast.connections is not None:
+        if self.fast is not None:
             self.connections = self.fast.connections
             return
         from rosbags.highlevel import AnyReader
 
-        self.fast = None
         self.reader = AnyReader([bag_dir], default_typestore=typestore())
         self.reader.open()
         self.connections = [_Connection(c.topic, c.msgtype, c.msgcount)
@@ -171,18 +170,19 @@ class _IndexedMcap:
     file, an unknown chunk compression) is left to ``rosbags``.
     """
 
-    def __init__(self, files: list[Path], connections: list[_Connection] | None,
+    def __init__(self, files: list[Path], connections: list[_Connection],
                  summaries: list[_Summary]) -> None:
         self.files = files
-        #: The bag's connections from ``metadata.yaml``; None when a file is not intact
-        #: and chunk-indexed (:func:`_indexed`) or the metadata lacks them: ``rosbags``
-        #: then opens and reads the bag.
-        self.connections = connections
+        self.connections = connections  # the bag's, from ``metadata.yaml``
         self._summaries = summaries  # each file's, read once when the bag was opened
 
     @staticmethod
     def of(bag_dir: Path) -> _IndexedMcap | None:
-        """For an MCAP bag: this reader, or None when it does not apply."""
+        """For an MCAP bag: this reader, or None when it does not apply.
+
+        It does not when a file is not intact and chunk-indexed (:func:`_indexed`) or
+        the metadata lacks the connections: ``rosbags`` then opens and reads the bag.
+        """
         try:
             import lz4.frame  # noqa: F401 - chunk decompression, installed with mcap
             import zstandard  # noqa: F401
@@ -195,21 +195,22 @@ class _IndexedMcap:
         if (info.get('storage_identifier') != 'mcap'
                 or info.get('compression_mode') not in (None, '', 'none', 'NONE')):
             return None
-        connections = None
         summaries = [_indexed(path) for path in files]
-        if all(summaries):
-            try:
-                connections = [
-                    _Connection(str(entry['topic_metadata']['name']),
-                                str(entry['topic_metadata']['type']),
-                                int(entry['message_count']))
-                    for entry in info['topics_with_message_count']]
-            except (KeyError, TypeError, ValueError):
-                connections = None
-        return _IndexedMcap(files, connections, [s for s in summaries if s is not None])
+        try:
+            connections = [
+                _Connection(str(entry['topic_metadata']['name']),
+                            str(entry['topic_metadata']['type']),
+                            int(entry['message_count']))
+                for entry in info['topics_with_message_count']]
+        except (KeyError, TypeError, ValueError):
+            return None
+        indexed = [summary for summary in summaries if summary is not None]
+        if len(indexed) < len(files):
+            return None
+        return _IndexedMcap(files, connections, indexed)
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
-        """The messages on ``topics``; only for a reader with :attr:`connections`."""
+        """The messages on ``topics``."""
         for path, summary in zip(self.files, self._summaries, strict=True):
             with path.open('rb') as stream:
                 yield from _file_messages(stream, topics, summary)
