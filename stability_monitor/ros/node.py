@@ -138,14 +138,14 @@ INPUT_JUMP_NS = round(INPUT_JUMP * 1e9)
 
 
 @dataclass
-class _TakenInput:
-    """An input subscription the node takes itself, and how its messages are used."""
+class _Input:
+    """A wrench or odometry input: how its messages are used, and its subscription."""
 
-    subscription: Any
     decode: Callable[[bytes], Any]  # raw message -> sample (raises CdrError)
     add: Callable[[Any, int], None]  # (sample, arrival [ns]) into the pairing
     category: str  # what an undecodable message counts as
-    held: Any = None  # a decoded message stamped after the last limit
+    subscription: Any = None
+    held: Any = None  # taken, decoded, stamped after the last limit (`_take_inputs`)
 
 
 def keeping_up(handed: tuple[int, int] | None, newest: tuple[int, int]) -> bool:
@@ -196,7 +196,9 @@ class StabilityMonitorNode(Node):
         self.monitor: StabilityMonitor | None = None
         self.session: InputSession | None = None
         self._decoder = InputDecoder()
-        self._taken: list[Any] = []  # input subscriptions the node takes itself
+        self._wrench_inputs: dict[str, _Input] = {}  # by contact
+        self._odometry_input: _Input | None = None
+        self._taken: list[_Input] = []  # those whose messages the node takes itself
         self._encoder = StampedEncoder(self.params.world_frame)
         self._arrived = 0  # joint_states messages received
         self._rows = 0  # measured rows handed over by the session
@@ -287,16 +289,17 @@ class StabilityMonitorNode(Node):
         gc.freeze()
         session = self.session
         if params.base.source == 'odometry':
-            self._taken_input(Odometry, params.base.odometry_topic, self._on_odometry,
-                              self._decoder.odometry, session.add_odometry,
-                              'odometry message dropped')
+            self._odometry_input = self._taken_input(
+                Odometry, params.base.odometry_topic,
+                _Input(self._decoder.odometry, session.add_odometry,
+                       'odometry message dropped'))
         for contact in params.contacts:
-            self._taken_input(
-                WrenchStamped, contact.wrench_topic,
-                lambda raw, name=contact.name: self._on_wrench(name, raw),
-                self._decoder.wrench,
-                lambda wrench, now, name=contact.name: session.add_wrench(name, wrench, now),
-                f'{contact.name} wrench message dropped')
+            self._wrench_inputs[contact.name] = self._taken_input(
+                WrenchStamped, contact.wrench_topic, _Input(
+                    self._decoder.wrench,
+                    lambda wrench, now, name=contact.name: session.add_wrench(name, wrench,
+                                                                              now),
+                    f'{contact.name} wrench message dropped'))
         # joint_states last: once it is matched, everything a sample needs is.
         self.create_subscription(JointState, params.joint_states_topic, self._on_joints,
                                  copy(SENSOR_QOS), raw=True,
@@ -315,9 +318,8 @@ class StabilityMonitorNode(Node):
             self.get_logger().error(self.inputs_status.message)
 
     # ------------------------------------------------------------------ inputs
-    def _taken_input(self, msg_type: type, topic: str, handler: Any, decode: Any, add: Any,
-                     category: str) -> None:
-        """Subscribe to an input the node takes itself (:meth:`_take_inputs`).
+    def _taken_input(self, msg_type: type, topic: str, entry: _Input) -> _Input:
+        """Subscribe to an input the node takes itself (:meth:`_take_inputs`); ``entry``.
 
         The executor is not told of it: each message it tells of wakes the node (some
         25 µs of CPU), and a control cycle's wrenches and odometry come with its joint
@@ -327,20 +329,22 @@ class StabilityMonitorNode(Node):
         calls when :meth:`wait_time` has passed while a joint state waits) and by the
         diagnostics timer.
         """
-        subscription = self.create_subscription(msg_type, topic, handler, copy(SENSOR_QOS),
-                                                raw=True, qos_overriding_options=_OVERRIDABLE)
+        subscription = entry.subscription = self.create_subscription(
+            msg_type, topic, lambda raw: self._on_input(entry, raw), copy(SENSOR_QOS),
+            raw=True, qos_overriding_options=_OVERRIDABLE)
         # Out of the executor's sight (rclpy's list of the node's subscriptions); an rclpy
         # that keeps them elsewhere leaves the executor to wake for it, as for any other.
         owned = getattr(self, '_subscriptions', [])
         if subscription in owned and hasattr(subscription.handle, 'take_message'):
             owned.remove(subscription)
-            self._taken.append(_TakenInput(subscription, decode, add, category))
+            self._taken.append(entry)
             qos = subscription.qos_profile
             if qos.history == HistoryPolicy.KEEP_LAST and qos.depth < TAKEN_DEPTH:
                 self.get_logger().warning(
                     f'{subscription.topic_name}: queue depth {qos.depth} (a QoS override): '
                     'the node takes these messages when a joint state comes, so a node '
                     f'that falls behind loses them from a queue shorter than {TAKEN_DEPTH}')
+        return entry
 
     def _take_inputs(self, until_ns: int | None = None) -> None:
         """Hand the pairing the wrench and odometry messages that have come.
@@ -407,17 +411,18 @@ class StabilityMonitorNode(Node):
             self._problem(category, err)
             return None
 
-    def _on_odometry(self, raw: bytes) -> None:
-        odometry = self._decoded(self._decoder.odometry, raw, 'odometry message dropped')
-        if odometry is not None:
-            self.session.add_odometry(odometry, time.monotonic_ns())
+    def _on_input(self, entry: _Input, raw: bytes) -> None:
+        sample = self._decoded(entry.decode, raw, entry.category)
+        if sample is not None:
+            entry.add(sample, time.monotonic_ns())
             self._hand_over()
 
+    def _on_odometry(self, raw: bytes) -> None:
+        assert self._odometry_input is not None
+        self._on_input(self._odometry_input, raw)
+
     def _on_wrench(self, contact: str, raw: bytes) -> None:
-        wrench = self._decoded(self._decoder.wrench, raw, f'{contact} wrench message dropped')
-        if wrench is not None:
-            self.session.add_wrench(contact, wrench, time.monotonic_ns())
-            self._hand_over()
+        self._on_input(self._wrench_inputs[contact], raw)
 
     def _on_joints(self, raw: bytes) -> None:
         if self.session is not None:
