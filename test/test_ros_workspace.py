@@ -71,16 +71,59 @@ def _cycle(node, k: int, *, friction: float = 0.0, both: bool = False,
     for side, frame, tangential in (('left', left_frame, friction * normal),
                                     ('right', 'right_sole_link',
                                      friction * normal if both else 0.0)):
-        node._on_wrench(f'{side}_foot', messages.wrench_stamped(
-            stamp, frame, np.array([tangential, 0.0, normal]), np.zeros(3)))
-    node._on_odometry(messages.odometry(stamp, 'world', 'base_link',
-                                        np.array([0.0, 0.0, 0.8]),
-                                        np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
-                                        np.zeros(3)))
+        node._on_wrench(f'{side}_foot', _wrench(stamp, frame, normal, tangential))
+    node._on_odometry(_odometry(stamp))
     node._on_joints(messages.joint_state(stamp, names,
                                          np.array([STANDING.get(n, 0.0) for n in names]),
                                          np.zeros(len(names))))
     node.flush()
+
+
+def _wrench(stamp: int, frame: str, normal: float, tangential: float = 0.0) -> bytes:
+    """A foot's wrench: ``normal`` up, ``tangential`` forward [N]."""
+    return messages.wrench_stamped(stamp, frame, np.array([tangential, 0.0, normal]),
+                                   np.zeros(3))
+
+
+def _odometry(stamp: int) -> bytes:
+    """The standing robot's base, at rest."""
+    return messages.odometry(stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
+                             np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3))
+
+
+class _InputWriter:
+    """Publishes a standing cycle's wrenches and odometry to ``node`` over DDS (a node of
+    its context), once the node's subscriptions have matched."""
+
+    def __init__(self, node) -> None:
+        import time
+
+        import rclpy
+        from geometry_msgs.msg import WrenchStamped
+        from nav_msgs.msg import Odometry
+
+        from stability_monitor.ros.qos import STREAM_QOS
+
+        self.node = rclpy.create_node('writer', context=node.context)
+        self.normal = node.monitor.robot.mass * 9.81 / 2
+        self.wrenches = {side: self.node.create_publisher(
+            WrenchStamped, f'/{side}_foot/wrench', STREAM_QOS) for side in ('left', 'right')}
+        self.odometry = self.node.create_publisher(Odometry, '/odom', STREAM_QOS)
+        publishers = [*self.wrenches.values(), self.odometry]
+        deadline = time.monotonic() + 10
+        while (any(p.get_subscription_count() == 0 for p in publishers)
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+
+    def cycle(self, stamp: int, sides: tuple[str, ...] = ('left', 'right'),
+              odometry: bool = True) -> None:
+        for side in sides:
+            self.wrenches[side].publish(_wrench(stamp, f'{side}_sole_link', self.normal))
+        if odometry:
+            self.odometry.publish(_odometry(stamp))
+
+    def close(self) -> None:
+        self.node.destroy_node()
 
 
 def _published_friction(node, recorder: _Recorder) -> float:
@@ -277,37 +320,16 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
     has its cycle's wrenches; without a joint state the diagnostics timer takes them."""
     import time
 
-    import rclpy
-    from geometry_msgs.msg import WrenchStamped
-    from nav_msgs.msg import Odometry
-
-    from stability_monitor.ros.qos import STREAM_QOS
-
     node = make_node('--params-file', str(PARAMS))
     assert len(node._taken) == 3  # odometry, then the contacts
     taken = [entry.subscription for entry in node._taken]
     assert not set(taken) & set(node.subscriptions)
-    robot = node.monitor.robot
-    names = robot.joint_names
-    writer = rclpy.create_node('writer', context=node.context)
-    topics = {'left': (WrenchStamped, '/left_foot/wrench'),
-              'right': (WrenchStamped, '/right_foot/wrench'), 'odom': (Odometry, '/odom')}
-    publishers = {key: writer.create_publisher(kind, topic, STREAM_QOS)
-                  for key, (kind, topic) in topics.items()}
+    names = node.monitor.robot.joint_names
+    writer = _InputWriter(node)
     try:
-        deadline = time.monotonic() + 10
-        while (any(p.get_subscription_count() == 0 for p in publishers.values())
-               and time.monotonic() < deadline):
-            time.sleep(0.01)
-        normal = robot.mass * 9.81 / 2
         for k in range(5):
             stamp = 1_000_000_000 + k * 1_000_000
-            for side in ('left', 'right'):
-                publishers[side].publish(messages.wrench_stamped(
-                    stamp, f'{side}_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
-            publishers['odom'].publish(messages.odometry(
-                stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
-                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+            writer.cycle(stamp)
             time.sleep(0.05)  # delivered to the node's subscriptions, not yet taken
             node._on_joints(messages.joint_state(
                 stamp, names, np.array([STANDING.get(n, 0.0) for n in names]),
@@ -316,9 +338,7 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
         assert node.session.measured == 5
         assert node.session.timed_out == 0  # every input of each cycle was there
         assert node.inputs_status.level == 0, node.inputs_status.message
-        stamp = 1_000_000_000 + 5 * 1_000_000
-        publishers['left'].publish(messages.wrench_stamped(
-            stamp, 'left_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
+        writer.cycle(1_000_000_000 + 5 * 1_000_000, sides=('left',), odometry=False)
         time.sleep(0.1)  # joint states silent: the timer takes the inputs
         node._on_diagnostics_timer()
         left = taken[1]
@@ -326,12 +346,12 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
             assert left.handle.take_message(left.msg_type, True) is None  # taken
         node.destroy_node()  # its inputs' readers go with it
         deadline = time.monotonic() + 10
-        while (writer.count_subscribers('/left_foot/wrench')
+        while (writer.node.count_subscribers('/left_foot/wrench')
                and time.monotonic() < deadline):
             time.sleep(0.02)
-        assert writer.count_subscribers('/left_foot/wrench') == 0
+        assert writer.node.count_subscribers('/left_foot/wrench') == 0
     finally:
-        writer.destroy_node()
+        writer.close()
 
 
 def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
@@ -340,34 +360,13 @@ def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
     64 messages an input: it takes them from their queues cycle by cycle."""
     import time
 
-    import rclpy
-    from geometry_msgs.msg import WrenchStamped
-    from nav_msgs.msg import Odometry
-
-    from stability_monitor.ros.qos import STREAM_QOS
-
     node = make_node('--params-file', str(PARAMS))
     names = node.monitor.robot.joint_names
-    writer = rclpy.create_node('writer', context=node.context)
-    publishers = {'left': writer.create_publisher(WrenchStamped, '/left_foot/wrench',
-                                                  STREAM_QOS),
-                  'right': writer.create_publisher(WrenchStamped, '/right_foot/wrench',
-                                                   STREAM_QOS),
-                  'odom': writer.create_publisher(Odometry, '/odom', STREAM_QOS)}
+    writer = _InputWriter(node)
     try:
-        deadline = time.monotonic() + 10
-        while (any(p.get_subscription_count() == 0 for p in publishers.values())
-               and time.monotonic() < deadline):
-            time.sleep(0.01)
-        normal = node.monitor.robot.mass * 9.81 / 2
         stamps = [1_000_000_000 + k * 1_000_000 for k in range(150)]
         for stamp in stamps:
-            for side in ('left', 'right'):
-                publishers[side].publish(messages.wrench_stamped(
-                    stamp, f'{side}_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
-            publishers['odom'].publish(messages.odometry(
-                stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
-                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+            writer.cycle(stamp)
         time.sleep(0.5)  # all in the node's queues
         position = np.array([STANDING.get(n, 0.0) for n in names])
         for stamp in stamps:
@@ -376,12 +375,7 @@ def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
         # Then a later cycle's inputs, and the bag loops back to its start: the later
         # ones do not hold up the new pass's.
         for stamp in (stamps[-1] + 50_000_000, stamps[0]):
-            for side in ('left', 'right'):
-                publishers[side].publish(messages.wrench_stamped(
-                    stamp, f'{side}_sole_link', np.array([0.0, 0.0, normal]), np.zeros(3)))
-            publishers['odom'].publish(messages.odometry(
-                stamp, 'world', 'base_link', np.array([0.0, 0.0, 0.8]),
-                np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3)))
+            writer.cycle(stamp)
         time.sleep(0.3)
         node._on_joints(messages.joint_state(stamps[0], names, position,
                                              np.zeros(len(names))))
@@ -390,8 +384,7 @@ def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
         assert node.session.timed_out == 0
         assert node._errors == {}
     finally:
-        writer.destroy_node()
-
+        writer.close()
 
 
 def test_a_waiting_joint_state_is_looked_after_often_then_less(make_node) -> None:
