@@ -114,17 +114,43 @@ def _replay(folder: Path, topics: dict, rate: float, seconds: float, *node_args:
     return collector.messages, node
 
 
+def _counters(messages: dict) -> dict[str, str]:
+    """The counters of the node's last ``/diagnostics`` inputs status ({} if none came)."""
+    counters = [{kv.key: kv.value for kv in st.values} for raw in messages['/diagnostics']
+                for st in TYPESTORE.deserialize_cdr(
+                    bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray').status
+                if st.name.endswith(': inputs')]
+    return counters[-1] if counters else {}
+
+
+def _report(messages: dict, node) -> None:
+    """Print what the node said of its inputs: its counters and warnings."""
+    print('node counters at its last diagnostics:', _counters(messages))
+    print('\n'.join(line for line in node.output
+                    if 'skipped' in line or 'dropped' in line or 'WARN' in line))
+
+
 @pytest.fixture(scope='module')
 def live_run(recorded_short):
     """Every output topic, at quarter speed: a Python collector of 20 topics at 1 kHz does
-    not fit beside the node on two cores."""
+    not fit beside the node on two cores.
+
+    sync_timeout 50 ms: on this shared 2-core machine the player's messages of one cycle
+    at times reach the node more than the default 2 ms apart; the node then (rightly)
+    stops waiting and its numbers differ from analyze's, which saw them 0.2 ms apart. A
+    replay in which the node says it stopped waiting (its sync_timeouts counter) is
+    printed and run again, up to three times; the tests use the last.
+    """
     folder, recording, summary = recorded_short
-    # sync_timeout 50 ms: on this shared 2-core machine the player's messages of one cycle
-    # at times reach the node more than the default 2 ms apart; the node then (rightly)
-    # stops waiting and its numbers differ from analyze's, which saw them 0.2 ms apart.
-    messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray}, 0.25,
-                             SHORT_SECONDS, '-p', 'use_sim_time:=true',
-                             '-p', 'sync_timeout:=0.05')
+    for attempt in range(1, 4):
+        messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray},
+                                 0.25, SHORT_SECONDS, '-p', 'use_sim_time:=true',
+                                 '-p', 'sync_timeout:=0.05')
+        timeouts = int(_counters(messages).get('sync_timeouts', '0'))
+        print(f'quarter-speed attempt {attempt}: {timeouts} sync timeouts')
+        if not timeouts:
+            break
+        _report(messages, node)
     return recording, summary, messages, node
 
 
@@ -156,19 +182,12 @@ def test_every_sample_processed_without_loss(run: str, request: pytest.FixtureRe
     received = _by_stamp(messages[f'{NODE_NAMESPACE}/com'], 'geometry_msgs/msg/PointStamped')
     expected = set(recording.stamps_ns.tolist())
     print(f'{len(received)} of {len(expected)} samples received')
-    counters = [{kv.key: kv.value for kv in st.values} for raw in messages['/diagnostics']
-                for st in TYPESTORE.deserialize_cdr(
-                    bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray').status
-                if st.name.endswith(': inputs')]
-    if counters:
-        print('node counters at its last diagnostics:', counters[-1])
     missing = sorted(expected - set(received))
     if missing:
         print(f'missing from {(missing[0] - min(expected)) * 1e-9:.3f} s to '
               f'{(missing[-1] - min(expected)) * 1e-9:.3f} s')
-        if run == 'live_run':  # what the node said of its inputs
-            print('\n'.join(line for line in result[-1].output
-                            if 'skipped' in line or 'dropped' in line or 'WARN' in line))
+        if run == 'live_run':
+            _report(messages, result[-1])
     assert set(received) == expected
 
 
@@ -195,7 +214,7 @@ def test_live_events_equal_analyze(recorded, full_rate_run) -> None:
 def test_live_outputs_equal_analyze(live_run) -> None:
     """Every message of every output topic equals analyze's output bag (to 1e-9), and a
     topic is silent exactly where analyze found the quantity undefined."""
-    _, summary, messages, _ = live_run
+    _, summary, messages, node = live_run
     offline: dict[str, dict[int, object]] = {}
     with summary.bag.open('rb') as stream:
         for schema, channel, message in make_reader(stream).iter_messages(
@@ -204,22 +223,30 @@ def test_live_outputs_equal_analyze(live_run) -> None:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             offline.setdefault(channel.topic, {})[stamp] = msg
     checked = 0
+    wrong: list[str] = []  # every difference, so that a failure says where and how big
     for topic, msg_class in OUTPUTS.items():
         msgtype = f'geometry_msgs/msg/{msg_class.__name__}'
         live = _by_stamp(messages[topic], msgtype)
         reference = offline.get(topic, {})
-        assert set(live) == set(reference), topic
-        for stamp, msg in live.items():
-            expected = reference[stamp]
+        if set(live) != set(reference):
+            wrong.append(f'{topic}: {len(set(reference) - set(live))} stamps missing, '
+                         f'{len(set(live) - set(reference))} not in the analyze bag')
+        for stamp in sorted(set(live) & set(reference)):
+            msg, expected = live[stamp], reference[stamp]
             if msgtype.endswith('PolygonStamped'):
-                got = [[p.x, p.y, p.z] for p in msg.polygon.points]
-                want = [[p.x, p.y, p.z] for p in expected.polygon.points]
-                assert np.allclose(got, want, atol=1e-9, rtol=0), (topic, stamp)
+                got = np.array([[p.x, p.y, p.z] for p in msg.polygon.points])
+                want = np.array([[p.x, p.y, p.z] for p in expected.polygon.points])
             else:
-                assert np.allclose(_triple(msg), _triple(expected), atol=1e-9, rtol=0), \
-                    (topic, stamp)
+                got, want = _triple(msg), _triple(expected)
+            if got.shape != want.shape or not np.allclose(got, want, atol=1e-9, rtol=0):
+                error = np.max(np.abs(got - want)) if got.shape == want.shape else 'shape'
+                wrong.append(f'{topic} at {(stamp - min(reference)) * 1e-9:.3f} s: {error}')
             assert msg.header.frame_id == 'world'
             checked += 1
+    if wrong:
+        print(f'{len(wrong)} differences:', *wrong[:40], sep='\n  ')
+        _report(messages, node)
+    assert not wrong
     print(f'{checked} live messages on {len(OUTPUTS)} topics equal the analyze bag')
     assert checked > 10 * SHORT_SECONDS * 1000
 
