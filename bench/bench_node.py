@@ -8,7 +8,8 @@ relay; ``relay.py`` has both relays) and reports:
 
 * processed rate and drops (outputs received vs inputs sent);
 * end-to-end latency p50 / p99: input publish -> that tick's last output received;
-* node CPU (user + system time of the node process over the window, in cores).
+* node CPU (user + system time of the node process over the window, in cores);
+* node memory: its resident set at the end of the window and its peak (VmRSS, VmHWM).
 
 The monitor runs twice per rate: with each tick's joint state published last (after the
 wrenches and odometry) and first (before them, as ros2_control does with the
@@ -60,6 +61,16 @@ from stability_monitor.ros.spinner import BackgroundSpinner  # noqa: E402
 def _cpu_seconds(pid: int) -> float:
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _memory_mib(pid: int) -> tuple[float, float]:
+    """(resident, peak resident) memory of a process [MiB]."""
+    fields = dict(line.split(':', 1) for line in
+                  Path(f'/proc/{pid}/status').read_text().splitlines() if ':' in line)
+    def mib(key: str) -> float:
+        return int(fields[key].split()[0]) / 1024  # kB
+
+    return mib('VmRSS'), mib('VmHWM')
 
 
 def robot_setup() -> tuple[str, Path, Path, tuple[str, str]]:
@@ -187,6 +198,7 @@ def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
         cpu_before, wall_before = _cpu_seconds(process.pid), time.perf_counter()
         sent = driver.run(rate, seconds, joints_first=joints_first)
         cpu = (_cpu_seconds(process.pid) - cpu_before) / (time.perf_counter() - wall_before)
+        rss, peak = _memory_mib(process.pid)
     finally:
         process.send_signal(2)
         process.wait(timeout=20)
@@ -196,13 +208,13 @@ def measure(kind: str, rate: float, seconds: float, urdf: Path, params: Path,
             'rate': len(latency) / seconds, 'p50': float(np.percentile(latency, 50))
             if len(latency) else float('nan'),
             'p99': float(np.percentile(latency, 99)) if len(latency) else float('nan'),
-            'cpu': cpu}
+            'cpu': cpu, 'rss': rss, 'peak': peak}
 
 
 def _row(label: str, rate: float, r: dict[str, float]) -> str:
     return (f'| {label} | {rate:.0f} | {r["rate"]:.0f} | {r["drops"]} '
             f'({r["drops"] / r["sent"] * 100:.1f} %) | {r["p50"]:.2f} | {r["p99"]:.2f} | '
-            f'{r["cpu"]:.2f} |')
+            f'{r["cpu"]:.2f} | {r["rss"]:.0f} ({r["peak"]:.0f}) |')
 
 
 def alternate(args: argparse.Namespace, urdf: Path, params: Path,
@@ -237,7 +249,8 @@ def main() -> None:
         print(f'robot: {name} ({len(RobotModel(urdf).joint_names)} joints); '
               f'{args.seconds:.0f} s per rate; ROS_DOMAIN_ID={DOMAIN}, localhost only')
         print('| node | rate [Hz] | processed [Hz] | drops | latency p50 [ms] | '
-              'p99 [ms] | node CPU [cores] |\n|---|---|---|---|---|---|---|')
+              'p99 [ms] | node CPU [cores] | node RSS (peak) [MiB] |\n'
+              '|---|---|---|---|---|---|---|---|')
         if args.against is not None:
             alternate(args, urdf, params, frames)
             return
