@@ -148,19 +148,29 @@ class EventRows:
     @classmethod
     def of(cls, criteria: Criteria) -> EventRows:
         """The event columns of a batch of criteria."""
-        return cls(*(np.array(get(criteria)) for get in _COLUMNS))
+        return cls(*_columns(criteria))
 
 
-#: How each column of :class:`EventRows` is read from :class:`~.criteria.Criteria`, in
-#: field order.
-_COLUMNS: tuple[Callable[[Criteria], np.ndarray], ...] = (
-    lambda c: c.stamp_ns, lambda c: c.flags, lambda c: c.margins,
-    lambda c: c.zmp - c.cop, lambda c: c.external_wrench[:, :3],
-    lambda c: c.friction[:, :, 2], lambda c: c.active,
-    lambda c: c.ground_reaction_measured[:, 2], lambda c: c.com_velocity[:, 2])
-#: The fields of :class:`~.criteria.Criteria` those read.
-_READ = ('stamp_ns', 'flags', 'margins', 'zmp', 'cop', 'external_wrench', 'friction',
-         'active', 'ground_reaction_measured', 'com_velocity')
+#: How each column of :class:`EventRows` is made, in field order: the fields of
+#: :class:`~.criteria.Criteria` it reads, and what of them.
+_COLUMNS: tuple[tuple[tuple[str, ...], Callable[..., np.ndarray]], ...] = (
+    (('stamp_ns',), lambda stamp_ns: stamp_ns),
+    (('flags',), lambda flags: flags),
+    (('margins',), lambda margins: margins),
+    (('zmp', 'cop'), lambda zmp, cop: zmp - cop),
+    (('external_wrench',), lambda wrench: wrench[:, :3]),
+    (('friction',), lambda friction: friction[:, :, 2]),
+    (('active',), lambda active: active),
+    (('ground_reaction_measured',), lambda reaction: reaction[:, 2]),
+    (('com_velocity',), lambda velocity: velocity[:, 2]))
+#: The fields of :class:`~.criteria.Criteria` the columns read, each once.
+_READ = tuple(dict.fromkeys(name for names, _ in _COLUMNS for name in names))
+
+
+def _columns(source: Criteria | SimpleNamespace) -> list[np.ndarray]:
+    """The columns of :class:`EventRows` (copies) from ``source``'s fields (:data:`_READ`)."""
+    return [np.array(make(*(getattr(source, name) for name in names)))
+            for names, make in _COLUMNS]
 
 
 class EventBuffer:
@@ -203,7 +213,7 @@ class EventBuffer:
         """The event columns of the batches kept, as one; the buffer emptied."""
         n, self.size = self.size, 0
         joined = SimpleNamespace(**{name: array[:n] for name, array in self._arrays.items()})
-        return EventRows(*(np.array(get(joined)) for get in _COLUMNS))  # type: ignore[arg-type]
+        return EventRows(*_columns(joined))
 
 
 #: A track's rows: ``(states, values)``, both (n,): 1 holds, 0 does not, -1 unknown.
