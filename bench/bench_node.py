@@ -67,6 +67,7 @@ def _memory_mib(pid: int) -> tuple[float, float]:
     """(resident, peak resident) memory of a process [MiB]."""
     fields = dict(line.split(':', 1) for line in
                   Path(f'/proc/{pid}/status').read_text().splitlines() if ':' in line)
+
     def mib(key: str) -> float:
         return int(fields[key].split()[0]) / 1024  # kB
 
