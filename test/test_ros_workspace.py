@@ -354,6 +354,55 @@ def test_wrenches_and_odometry_taken_by_the_node(make_node) -> None:
         writer.close()
 
 
+def test_a_bug_in_an_input_loses_only_its_message(make_node) -> None:
+    """An exception (a bug) while a taken wrench or a decoded message is handled is said
+    (counted, the inputs status ERROR) and stops that message only: the cycle's joint
+    state and the other inputs go on, and the next cycles are measured as usual."""
+    import time
+
+    from stability_monitor.core.flags import ERROR
+
+    node = make_node('--params-file', str(PARAMS))
+    names = node.monitor.robot.joint_names
+    session = node.session
+    add_wrench, calls = session.add_wrench, []
+
+    def failing_once(contact, wrench, now):
+        calls.append(contact)
+        if len(calls) == 1:
+            raise RuntimeError('a bug')
+        add_wrench(contact, wrench, now)
+
+    session.add_wrench = failing_once
+    writer = _InputWriter(node)
+    position = np.array([STANDING.get(n, 0.0) for n in names])
+    try:
+        for k in range(4):
+            stamp = 1_000_000_000 + k * 1_000_000
+            writer.cycle(stamp)
+            time.sleep(0.05)  # delivered, not yet taken
+            node._on_joints(messages.joint_state(stamp, names, position,
+                                                 np.zeros(len(names))))
+            if k == 0:
+                assert session.waiting + session.measured == 1  # the joint state came in
+                assert node.inputs_status.level == ERROR
+                assert node.inputs_status.message == 'internal error: RuntimeError: a bug'
+        decoder = node._decoder.joints
+        node._decoder.joints = lambda raw: 1 / 0  # a decoder's bug: that message only
+        node._on_joints(messages.joint_state(1_000_000_000 + 4 * 1_000_000, names, position,
+                                             np.zeros(len(names))))
+        node._decoder.joints = decoder
+        session.finish()
+        assert len(calls) == 8  # every wrench taken, the failing one too
+        assert session.measured == 4
+        assert node._errors == {'internal error': 2}
+        assert node.inputs_status.level == ERROR
+        assert node.inputs_status.message.endswith(
+            'internal error: ZeroDivisionError: division by zero')
+    finally:
+        writer.close()
+
+
 def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
     """A node that fell 150 cycles behind (its queued joint states' callbacks run back to
     back) pairs each with its own cycle's wrenches and odometry, though the pairing keeps

@@ -15,6 +15,7 @@ import gc
 import math
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from copy import copy
 from dataclasses import dataclass
@@ -206,6 +207,7 @@ class StabilityMonitorNode(Node):
         self._handed: tuple[int, int] | None = None  # last row handed over: stamp, arrival
         self.activity = False
         self._errors: dict[str, int] = {}
+        self._internal_errors = 0  # exceptions of bugs, counted in _errors too
         self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
         self.balance_status = HeldStatus(OK, 'unknown: no sample yet', merge=False)
         self.events: EventDetector | None = None
@@ -369,9 +371,12 @@ class StabilityMonitorNode(Node):
                     if (until_ns is not None
                             and until_ns < held.stamp_ns < until_ns + INPUT_JUMP_NS):
                         break  # a later cycle's: for the joint state it belongs to
-                    entry.add(held, now)
+                    try:
+                        entry.add(held, now)
+                        added = True
+                    except Exception:  # a bug: said; this message dropped, the rest go on
+                        self.internal_error()
                     held = None
-                    added = True
             entry.held = held
         if added:
             self._hand_over()
@@ -400,6 +405,23 @@ class StabilityMonitorNode(Node):
         self._throttled(category, f'{category}: {detail} ({self._errors[category]} so far)')
         self.inputs_status.set(level, f'{category}: {detail}', self.clock())
 
+    def internal_error(self) -> None:
+        """Say that the exception being handled (a bug) happened; the node goes on.
+
+        Logged with its traceback (the first three, then every thousandth), counted under
+        ``problem: internal error`` in /diagnostics, and the inputs status ERROR until the
+        next published sample. A taken input's or a decoder's stops only its message, so
+        a cycle's joint state is not lost with it.
+        """
+        self._internal_errors += 1
+        count = self._internal_errors
+        if count <= 3 or count % 1000 == 0:
+            self.get_logger().error(f'internal error #{count}:\n{traceback.format_exc()}')
+        error = sys.exc_info()[1]
+        self._errors['internal error'] = self._errors.get('internal error', 0) + 1
+        self.inputs_status.set(ERROR, f'internal error: {type(error).__name__}: {error}',
+                               self.clock())
+
     def _decoded(self, decode: Any, raw: bytes, category: str) -> Any:
         """``decode(raw)``, or None (counted under ``category``) when it cannot be read."""
         self.activity = True
@@ -409,7 +431,9 @@ class StabilityMonitorNode(Node):
             return decode(raw)
         except CdrError as err:
             self._problem(category, err)
-            return None
+        except Exception:  # a bug in a decoder: said; this message dropped
+            self.internal_error()
+        return None
 
     def _on_input(self, entry: _Input, raw: bytes) -> None:
         sample = self._decoded(entry.decode, raw, entry.category)

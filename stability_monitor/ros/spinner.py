@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import traceback
 from typing import Any
 
 from rclpy.executors import ExternalShutdownException
@@ -51,7 +50,6 @@ def spin_monitor(node: Any) -> None:
     """
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
-    failures = 0
     try:
         while node.context.ok():
             node.activity = False
@@ -63,10 +61,7 @@ def spin_monitor(node: Any) -> None:
                     node.flush()
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
-            except Exception:  # a bug must not stop the monitor: report it and go on
-                failures += 1
-                if failures <= 3 or failures % 1000 == 0:
-                    node.get_logger().error(f'internal error #{failures}:\n'
-                                            f'{traceback.format_exc()}')
+            except Exception:  # a bug must not stop the monitor: said, and it goes on
+                node.internal_error()
     finally:
         executor.shutdown()
