@@ -207,7 +207,6 @@ class StabilityMonitorNode(Node):
         self._handed: tuple[int, int] | None = None  # last row handed over: stamp, arrival
         self.activity = False
         self._errors: dict[str, int] = {}
-        self._internal_errors = 0  # exceptions of bugs, counted in _errors too
         self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
         self.balance_status = HeldStatus(OK, 'unknown: no sample yet', merge=False)
         self.events: EventDetector | None = None
@@ -413,12 +412,10 @@ class StabilityMonitorNode(Node):
         next published sample. A taken input's or a decoder's stops only its message, so
         a cycle's joint state is not lost with it.
         """
-        self._internal_errors += 1
-        count = self._internal_errors
+        count = self._errors['internal error'] = self._errors.get('internal error', 0) + 1
         if count <= 3 or count % 1000 == 0:
             self.get_logger().error(f'internal error #{count}:\n{traceback.format_exc()}')
         error = sys.exc_info()[1]
-        self._errors['internal error'] = self._errors.get('internal error', 0) + 1
         self.inputs_status.set(ERROR, f'internal error: {type(error).__name__}: {error}',
                                self.clock())
 
