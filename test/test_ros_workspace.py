@@ -403,6 +403,32 @@ def test_a_bug_in_an_input_loses_only_its_message(make_node) -> None:
         writer.close()
 
 
+def test_the_node_loop_says_an_internal_error_and_goes_on(make_node) -> None:
+    """An exception escaping a callback or the loop's own steps (a bug) does not stop the
+    node's loop: it is counted and said in the inputs status, and the loop goes on."""
+    from stability_monitor.core.flags import ERROR
+    from stability_monitor.ros.spinner import spin_monitor
+
+    node = make_node('--params-file', str(PARAMS))
+    calls = []
+
+    def poll() -> None:
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError('a bug in the loop')
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # Ctrl-C: the loop ends
+
+    node.poll = poll
+    node.wait_time = lambda: 0.001
+    with pytest.raises(KeyboardInterrupt):
+        spin_monitor(node)
+    assert len(calls) == 3  # it went on after the error
+    assert node._errors == {'internal error': 1}
+    assert node.inputs_status.level == ERROR
+    assert node.inputs_status.message.endswith('internal error: RuntimeError: a bug in the loop')
+
+
 def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
     """A node that fell 150 cycles behind (its queued joint states' callbacks run back to
     back) pairs each with its own cycle's wrenches and odometry, though the pairing keeps
