@@ -356,7 +356,7 @@ class StabilityMonitorNode(Node):
         now = time.monotonic_ns()
         added = False
         for entry in self._taken:
-            held = entry.held
+            held, entry.held = entry.held, None  # so that an error below cannot add it twice
             handle = entry.subscription.handle
             with handle:
                 while True:
