@@ -54,9 +54,13 @@ def make_node():
         nodes.append(node)
         return node
     yield make
+    # The node's callbacks say a bug's exception instead of raising it: none may have
+    # happened unless the test made it (and cleared ``_bugs``).
+    bugs = {key: n for node in nodes for key, n in node._bugs.items()}
     for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown(context=context)
+    assert not bugs, f'internal errors in the node: {bugs}'
 
 
 def _cycle(node, k: int, *, friction: float = 0.0, both: bool = False,
@@ -385,6 +389,8 @@ def test_a_bug_in_an_input_loses_only_its_message(make_node) -> None:
                                                  np.zeros(len(names))))
             if k == 0:
                 assert session.waiting + session.measured == 1  # the joint state came in
+                assert calls == ['left_foot', 'right_foot']  # the other wrench went on
+                assert session._odometry.last == stamp  # and the odometry
                 assert node.inputs_status.level == ERROR
                 assert node.inputs_status.message == 'internal error: RuntimeError: a bug'
         decoder = node._decoder.joints
@@ -399,8 +405,34 @@ def test_a_bug_in_an_input_loses_only_its_message(make_node) -> None:
         assert node.inputs_status.level == ERROR
         assert node.inputs_status.message.endswith(
             'internal error: ZeroDivisionError: division by zero')
+        assert sorted(kind for kind, _, _ in node._bugs) == ['RuntimeError',
+                                                             'ZeroDivisionError']
+        node._bugs.clear()  # made here
     finally:
         writer.close()
+
+
+def test_a_bug_in_computing_a_batch_loses_that_batch_only(make_node) -> None:
+    """An exception (a bug) while a batch's criteria are computed loses that batch; the
+    next samples are computed and published as usual (the batch does not stay behind to
+    fail again, and the callback that hit it does not stop the node)."""
+    node = make_node('--params-file', str(PARAMS))
+    session = node.session
+    finish, calls = session._finish, []
+
+    def failing_once(batch):
+        calls.append(batch.size)
+        if len(calls) == 1:
+            raise RuntimeError('a bug in the criteria')
+        return finish(batch)
+
+    session._finish = failing_once
+    for k in range(5):
+        _cycle(node, k)
+    assert calls == [1, 1, 1, 1, 1]
+    assert node._published == 4  # the failing batch's sample lost, every other published
+    assert node._errors == {'internal error': 1}
+    node._bugs.clear()  # made here
 
 
 def test_the_node_loop_says_an_internal_error_and_goes_on(make_node) -> None:
@@ -427,6 +459,7 @@ def test_the_node_loop_says_an_internal_error_and_goes_on(make_node) -> None:
     assert node._errors == {'internal error': 1}
     assert node.inputs_status.level == ERROR
     assert node.inputs_status.message.endswith('internal error: RuntimeError: a bug in the loop')
+    node._bugs.clear()  # made here
 
 
 def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:

@@ -247,10 +247,11 @@ class InputSession:
         """Compute the criteria of the measured rows and hand them to the sink."""
         batch = self.batch
         if batch.size:
-            rows = self._finish(batch)
-            arrivals = self._arrivals
-            self._arrivals = []
-            batch.clear()
+            arrivals, self._arrivals = self._arrivals, []
+            try:
+                rows = self._finish(batch)
+            finally:  # a failure (a bug) loses these rows, not every later batch with them
+                batch.clear()
             self._sink(rows, arrivals)
 
     def _tolerance(self) -> int:

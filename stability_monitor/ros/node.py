@@ -11,7 +11,9 @@ and events read them all).
 from __future__ import annotations
 
 import array
+import functools
 import gc
+import json
 import math
 import sys
 import time
@@ -171,6 +173,23 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _guarded(callback: Callable[..., Any]) -> Callable[..., Any]:
+    """A callback of the executor that says a bug's exception itself (``internal_error``).
+
+    rclpy's events executor would log it (FATAL, every time) and drop the rest of the
+    events it was running, leaving queued messages behind for good.
+    """
+    @functools.wraps(callback)
+    def guarded(self: StabilityMonitorNode, *args: Any) -> Any:
+        try:
+            return callback(self, *args)
+        except Exception as err:  # a bug must not stop the monitor: said, it goes on
+            self.internal_error(err)
+            return None
+
+    return guarded
+
+
 class StabilityMonitorNode(Node):
     """The monitor as a ROS 2 node (node name ``stability_monitor``).
 
@@ -207,6 +226,7 @@ class StabilityMonitorNode(Node):
         self._handed: tuple[int, int] | None = None  # last row handed over: stamp, arrival
         self.activity = False
         self._errors: dict[str, int] = {}
+        self._bugs: dict[tuple[str, str, int], int] = {}  # by type and place
         self.inputs_status = HeldStatus(WARN, 'waiting for the robot description')
         self.balance_status = HeldStatus(OK, 'unknown: no sample yet', merge=False)
         self.events: EventDetector | None = None
@@ -311,6 +331,7 @@ class StabilityMonitorNode(Node):
             f'monitoring {len(robot.joint_names)} joints, {robot.mass:.1f} kg, contacts '
             f'{", ".join(self.monitor.contact_names)}')
 
+    @_guarded
     def _on_description(self, msg: String) -> None:
         try:
             self._start(RobotModel(msg.data))
@@ -373,8 +394,8 @@ class StabilityMonitorNode(Node):
                     try:
                         entry.add(held, now)
                         added = True
-                    except Exception:  # a bug: said; this message dropped, the rest go on
-                        self.internal_error()
+                    except Exception as err:  # a bug: said; this message dropped
+                        self.internal_error(err)
                     held = None
             entry.held = held
         if added:
@@ -404,18 +425,23 @@ class StabilityMonitorNode(Node):
         self._throttled(category, f'{category}: {detail} ({self._errors[category]} so far)')
         self.inputs_status.set(level, f'{category}: {detail}', self.clock())
 
-    def internal_error(self) -> None:
-        """Say that the exception being handled (a bug) happened; the node goes on.
+    def internal_error(self, error: Exception) -> None:
+        """Say that ``error`` (a bug) happened; the node goes on.
 
-        Logged with its traceback (the first three, then every thousandth), counted under
-        ``problem: internal error`` in /diagnostics, and the inputs status ERROR until the
-        next published sample. A taken input's or a decoder's stops only its message, so
-        a cycle's joint state is not lost with it.
+        Logged with its traceback (the first three of each kind and place, then every
+        thousandth), counted under ``problem: internal error`` in /diagnostics, and the
+        inputs status ERROR until the next published sample. One while a taken input or
+        a decoded message is handled drops what it was handling: that message (or a
+        joint state that message completed), not the cycle's joint state with it.
         """
-        count = self._errors['internal error'] = self._errors.get('internal error', 0) + 1
-        if count <= 3 or count % 1000 == 0:
-            self.get_logger().error(f'internal error #{count}:\n{traceback.format_exc()}')
-        error = sys.exc_info()[1]
+        self._errors['internal error'] = self._errors.get('internal error', 0) + 1
+        where = traceback.extract_tb(error.__traceback__)[-1:] if error.__traceback__ else []
+        key = (type(error).__name__, *((where[0].filename, where[0].lineno or 0) if where
+                                       else ('', 0)))
+        seen = self._bugs[key] = self._bugs.get(key, 0) + 1
+        if seen <= 3 or seen % 1000 == 0:
+            text = ''.join(traceback.format_exception(error))
+            self.get_logger().error(f'internal error ({seen} of this kind):\n{text}')
         self.inputs_status.set(ERROR, f'internal error: {type(error).__name__}: {error}',
                                self.clock())
 
@@ -428,10 +454,11 @@ class StabilityMonitorNode(Node):
             return decode(raw)
         except CdrError as err:
             self._problem(category, err)
-        except Exception:  # a bug in a decoder: said; this message dropped
-            self.internal_error()
+        except Exception as err:  # a bug in a decoder: said; this message dropped
+            self.internal_error(err)
         return None
 
+    @_guarded
     def _on_input(self, entry: _Input, raw: bytes) -> None:
         sample = self._decoded(entry.decode, raw, entry.category)
         if sample is not None:
@@ -445,6 +472,7 @@ class StabilityMonitorNode(Node):
     def _on_wrench(self, contact: str, raw: bytes) -> None:
         self._on_input(self._wrench_inputs[contact], raw)
 
+    @_guarded
     def _on_joints(self, raw: bytes) -> None:
         if self.session is not None:
             self._arrived += 1
@@ -652,6 +680,7 @@ class StabilityMonitorNode(Node):
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ diagnostics
+    @_guarded
     def _on_diagnostics_timer(self) -> None:
         """Publish when a level changed (paced) or once a second.
 
@@ -671,14 +700,23 @@ class StabilityMonitorNode(Node):
         if any(s.due(now) for s in statuses) or now - self._last_diagnostics >= 1.0:
             self._publish_diagnostics(now)
 
-    def _publish_diagnostics(self, now: float) -> None:
+    def counters(self) -> dict[str, int]:
+        """The inputs status's counters: messages, samples, sync timeouts, problems.
+
+        The ten most frequent kinds of problem, an internal error (a bug) always among
+        them.
+        """
         session = self.session
-        counters = {'joint_states_received': self._arrived,
-                    'samples_measured': 0 if session is None else session.measured,
-                    'samples_published': self._published,
-                    'sync_timeouts': 0 if session is None else session.timed_out,
-                    **{f'problem: {k}': v for k, v in sorted(
-                        self._errors.items(), key=lambda kv: -kv[1])[:10]}}
+        problems = sorted(self._errors.items(),
+                          key=lambda kv: (kv[0] != 'internal error', -kv[1]))[:10]
+        return {'joint_states_received': self._arrived,
+                'samples_measured': 0 if session is None else session.measured,
+                'samples_published': self._published,
+                'sync_timeouts': 0 if session is None else session.timed_out,
+                **{f'problem: {k}': v for k, v in problems}}
+
+    def _publish_diagnostics(self, now: float) -> None:
+        counters = self.counters()
         events = {**{f'events: {k}': v for k, v in self.event_counts.items()},
                   'last event': self.last_event or 'none'}
         message = diagnostics_array(self.get_name(), self.inputs_status,
@@ -704,6 +742,9 @@ def main(args: Sequence[str] | None = None) -> int:
         return 1
     finally:
         if node is not None:
+            # What /diagnostics last said may be a second old (or, with sim time, as old
+            # as the clock's last message): the final counts, for a log or a test.
+            node.get_logger().info(f'stopped; counters: {json.dumps(node.counters())}')
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -61,7 +61,7 @@ def spin_monitor(node: Any) -> None:
                     node.flush()
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
-            except Exception:  # a bug must not stop the monitor: said, and it goes on
-                node.internal_error()
+            except Exception as err:  # a bug must not stop the monitor: said, it goes on
+                node.internal_error(err)
     finally:
         executor.shutdown()
