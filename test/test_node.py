@@ -3,7 +3,9 @@ process, the node in another, every output collected here and compared with ``an
 
 from __future__ import annotations
 
+import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -114,8 +116,13 @@ def _replay(folder: Path, topics: dict, rate: float, seconds: float, *node_args:
     return collector.messages, node
 
 
-def _counters(messages: dict) -> dict[str, str]:
-    """The counters of the node's last ``/diagnostics`` inputs status ({} if none came)."""
+def _counters(messages: dict, node) -> dict[str, str]:
+    """The node's counters: those it logged when it stopped (final), else those of its
+    last ``/diagnostics`` inputs status (up to a second old), else {}."""
+    marker = 'stopped; counters: '
+    for line in reversed(node.output):
+        if marker in line:
+            return {k: str(v) for k, v in json.loads(line.split(marker, 1)[1]).items()}
     counters = [{kv.key: kv.value for kv in st.values} for raw in messages['/diagnostics']
                 for st in TYPESTORE.deserialize_cdr(
                     bytes(raw), 'diagnostic_msgs/msg/DiagnosticArray').status
@@ -125,7 +132,7 @@ def _counters(messages: dict) -> dict[str, str]:
 
 def _report(messages: dict, node) -> None:
     """Print what the node said of its inputs: its counters and warnings."""
-    print('node counters at its last diagnostics:', _counters(messages))
+    print('node counters:', _counters(messages, node))
     print('\n'.join(line for line in node.output
                     if 'skipped' in line or 'dropped' in line or 'WARN' in line))
 
@@ -146,11 +153,17 @@ def live_run(recorded_short):
         messages, node = _replay(folder, {**OUTPUTS, '/diagnostics': DiagnosticArray},
                                  0.25, SHORT_SECONDS, '-p', 'use_sim_time:=true',
                                  '-p', 'sync_timeout:=0.05')
-        timeouts = int(_counters(messages).get('sync_timeouts', '0'))
+        counters = _counters(messages, node)
+        assert 'sync_timeouts' in counters, node.text  # the node said how it went
+        timeouts = int(counters['sync_timeouts'])
         print(f'quarter-speed attempt {attempt}: {timeouts} sync timeouts')
         if not timeouts:
             break
         _report(messages, node)
+    if attempt > 1:  # in the summary of the run, not only in its captured output
+        warnings.warn(f'the quarter-speed live run took {attempt} replays (sync timeouts: '
+                      'the messages of a cycle reached the node more than 50 ms apart)',
+                      stacklevel=1)
     return recording, summary, messages, node
 
 
