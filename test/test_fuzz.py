@@ -62,8 +62,11 @@ def node():
     node.markers_period_ns = 0
     node.clock = FakeClock()  # the diagnostics' time: advanced by the tests
     yield node, sinks
+    bugs = dict(node._bugs)
     node.destroy_node()
     rclpy.try_shutdown(context=context)
+    # The callbacks say a bug's exception instead of raising it: bad input must not be one.
+    assert not bugs, f'internal errors in the node: {bugs}'
 
 
 def _good(node, k: int, stamp: int | None = None) -> list[tuple[str, bytes]]:
@@ -123,6 +126,7 @@ def test_corrupted_messages_never_raise(node, which: int, how: str, position: in
         _feed(monitor_node, kind, raw)
     kind, raw = _good(monitor_node, k + 1)[which]
     _feed(monitor_node, kind, _corrupt(raw, how, position, byte))
+    assert not monitor_node._bugs  # (the callbacks say an exception instead of raising)
     for sink in sinks:
         for data in sink.data[-3:]:
             assert np.isfinite(np.frombuffer(data[-24:], dtype='<f8')).all()
