@@ -462,6 +462,30 @@ def test_the_node_loop_says_an_internal_error_and_goes_on(make_node) -> None:
     node._bugs.clear()  # made here
 
 
+def test_a_bug_in_a_service_or_parameter_call_is_said_to_its_caller(make_node) -> None:
+    """``~/reset`` and a parameter change that hit a bug answer their caller with it (and
+    count it) instead of raising into rclpy."""
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    node = make_node('--params-file', str(PARAMS))
+
+    def failing(*_: object) -> None:
+        raise RuntimeError('a bug')
+
+    node.session.reset = failing
+    response = node._on_reset(Trigger.Request(), Trigger.Response())
+    assert not response.success
+    assert response.message == 'internal error: RuntimeError: a bug'
+    node.session.set_params = failing
+    result = node.set_parameters([Parameter('wrench_timeout', Parameter.Type.DOUBLE,
+                                            0.05)])[0]
+    assert not result.successful
+    assert result.reason == 'internal error: RuntimeError: a bug'
+    assert node._errors == {'internal error': 2}
+    node._bugs.clear()  # made here
+
+
 def test_a_backlog_takes_its_inputs_cycle_by_cycle(make_node) -> None:
     """A node that fell 150 cycles behind (its queued joint states' callbacks run back to
     back) pairs each with its own cycle's wrenches and odometry, though the pairing keeps

@@ -635,6 +635,15 @@ class StabilityMonitorNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         """``~/reset``: forget filters, contact states and input histories."""
+        try:
+            return self._reset(response)
+        except Exception as err:  # a bug: said, and the caller told
+            self.internal_error(err)
+            response.success = False
+            response.message = f'internal error: {type(err).__name__}: {err}'
+            return response
+
+    def _reset(self, response: Trigger.Response) -> Trigger.Response:
         if self.session is None:
             response.success = False
             response.message = 'no robot model yet (waiting for robot_description)'
@@ -651,6 +660,14 @@ class StabilityMonitorNode(Node):
         return response
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            return self._set_parameters(parameters)
+        except Exception as err:  # a bug: said, and the caller told
+            self.internal_error(err)
+            return SetParametersResult(successful=False,
+                                       reason=f'internal error: {type(err).__name__}: {err}')
+
+    def _set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Runtime changes, validated by the rules of the start (the reason on refusal)."""
         flat = as_flat(self.params)
         for parameter in parameters:
