@@ -435,9 +435,9 @@ class StabilityMonitorNode(Node):
         joint state that message completed), not the cycle's joint state with it.
         """
         self._errors['internal error'] = self._errors.get('internal error', 0) + 1
-        where = traceback.extract_tb(error.__traceback__)[-1:] if error.__traceback__ else []
-        key = (type(error).__name__, *((where[0].filename, where[0].lineno or 0) if where
-                                       else ('', 0)))
+        frames = traceback.extract_tb(error.__traceback__)  # where it was raised
+        place = (frames[-1].filename, frames[-1].lineno or 0) if frames else ('', 0)
+        key = (type(error).__name__, *place)
         seen = self._bugs[key] = self._bugs.get(key, 0) + 1
         if seen <= 3 or seen % 1000 == 0:
             text = ''.join(traceback.format_exception(error))
