@@ -134,6 +134,9 @@ INPUT_IDLE = 0.05
 SUBSCRIBER_CHECK_PERIOD = 0.02
 
 
+#: The problem category of an exception of the node's own (a bug: ``internal_error``).
+INTERNAL_ERROR = 'internal error'
+
 #: The shortest queue of a taken input that rides out a backlog the pairing can hold.
 TAKEN_DEPTH = 64
 INPUT_AHEAD_NS = round(INPUT_AHEAD * 1e9)
@@ -425,16 +428,17 @@ class StabilityMonitorNode(Node):
         self._throttled(category, f'{category}: {detail} ({self._errors[category]} so far)')
         self.inputs_status.set(level, f'{category}: {detail}', self.clock())
 
-    def internal_error(self, error: Exception) -> None:
-        """Say that ``error`` (a bug) happened; the node goes on.
+    def internal_error(self, error: Exception) -> str:
+        """Say that ``error`` (a bug) happened; the node goes on; the line that says it.
 
-        Logged with its traceback (the first three of each kind and place, then every
+        The line is returned for a caller to be answered with (``~/reset``, a parameter
+        change). Logged with its traceback (the first three of each kind and place, then every
         thousandth), counted under ``problem: internal error`` in /diagnostics, and the
         inputs status ERROR until the next published sample. One while a taken input or
         a decoded message is handled drops what it was handling: that message (or a
         joint state that message completed), not the cycle's joint state with it.
         """
-        self._errors['internal error'] = self._errors.get('internal error', 0) + 1
+        self._errors[INTERNAL_ERROR] = self._errors.get(INTERNAL_ERROR, 0) + 1
         frames = traceback.extract_tb(error.__traceback__)  # where it was raised
         place = (frames[-1].filename, frames[-1].lineno or 0) if frames else ('', 0)
         key = (type(error).__name__, *place)
@@ -442,8 +446,9 @@ class StabilityMonitorNode(Node):
         if seen <= 3 or seen % 1000 == 0:
             text = ''.join(traceback.format_exception(error))
             self.get_logger().error(f'internal error ({seen} of this kind):\n{text}')
-        self.inputs_status.set(ERROR, f'internal error: {type(error).__name__}: {error}',
-                               self.clock())
+        said = f'{INTERNAL_ERROR}: {type(error).__name__}: {error}'
+        self.inputs_status.set(ERROR, said, self.clock())
+        return said
 
     def _decoded(self, decode: Any, raw: bytes, category: str) -> Any:
         """``decode(raw)``, or None (counted under ``category``) when it cannot be read."""
@@ -638,9 +643,8 @@ class StabilityMonitorNode(Node):
         try:
             return self._reset(response)
         except Exception as err:  # a bug: said, and the caller told
-            self.internal_error(err)
             response.success = False
-            response.message = f'internal error: {type(err).__name__}: {err}'
+            response.message = self.internal_error(err)
             return response
 
     def _reset(self, response: Trigger.Response) -> Trigger.Response:
@@ -663,9 +667,7 @@ class StabilityMonitorNode(Node):
         try:
             return self._set_parameters(parameters)
         except Exception as err:  # a bug: said, and the caller told
-            self.internal_error(err)
-            return SetParametersResult(successful=False,
-                                       reason=f'internal error: {type(err).__name__}: {err}')
+            return SetParametersResult(successful=False, reason=self.internal_error(err))
 
     def _set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Runtime changes, validated by the rules of the start (the reason on refusal)."""
@@ -725,7 +727,7 @@ class StabilityMonitorNode(Node):
         """
         session = self.session
         problems = sorted(self._errors.items(),
-                          key=lambda kv: (kv[0] != 'internal error', -kv[1]))[:10]
+                          key=lambda kv: (kv[0] != INTERNAL_ERROR, -kv[1]))[:10]
         return {'joint_states_received': self._arrived,
                 'samples_measured': 0 if session is None else session.measured,
                 'samples_published': self._published,
