@@ -860,17 +860,22 @@ def normal_forces(placements: np.ndarray, wrenches: np.ndarray, has_wrench: np.n
                   out: np.ndarray) -> np.ndarray:
     """Each contact's normal force: its force along its sole frame's z axis [N].
 
-    ``(R_S^T R_W f)_z`` (numpy's products on Pinocchio's column-major rotations, so the
-    same bits as ``(R_S.T @ R_W)[2] @ f``); NaN without a wrench. Arguments as
-    :func:`contacts_row`'s; ``out`` (C,) receives the forces and is returned.
+    ``(R_S^T R_W f)_z = z_S . (R_W f)``, with ``z_S`` the sole's z axis (the third column
+    of ``R_S``), in scalar loops (no array made per contact: the node calls this at every
+    sample); NaN without a wrench. Arguments as :func:`contacts_row`'s; ``out`` (C,)
+    receives the forces and is returned.
     """
     for k in range(len(out)):
         if not has_wrench[k]:
             out[k] = _NAN
             continue
-        frame = np.asfortranarray(placements[0, k, :3, :3])
-        sole = np.asfortranarray(placements[1, k, :3, :3])
-        out[k] = np.dot(np.dot(sole.T, frame)[2], wrenches[k, :3])
+        total = 0.0
+        for j in range(3):
+            world = 0.0  # (R_W f)_j
+            for m in range(3):
+                world += placements[0, k, j, m] * wrenches[k, m]
+            total += placements[1, k, j, 2] * world
+        out[k] = total
     return out
 
 
@@ -976,15 +981,13 @@ def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
     the other; ``single_sole``: a single sole, upright, so its vertices are one ordered
     polygon).
 
-    The arithmetic is numpy's, operation for operation (``np.dot`` on the same memory
-    layouts, sums in the same order), so the rows are those of the numpy measurement it
-    replaced, bit for bit (``test_monitor_kernels.py`` compares the two).
+    Scalar loops, no array made per contact (the node calls this at every sample);
+    ``test_monitor_kernels.py`` compares the rows with numpy's products.
 
     Args:
         i: The row.
         placements: (2, C, 4, 4) per contact the homogeneous placement of ``W`` [0] and
-            ``S`` [1] in the world (rotations copied column-major, as Pinocchio holds
-            them, for numpy's products) [m].
+            ``S`` [1] in the world [m].
         wrenches: (C, 6) force [N] and moment [N m] in ``W`` axes.
         has_wrench: (C,) whether the contact has a usable wrench.
         in_polygon: (C,) whether its sole counts in the support polygon.
@@ -1012,13 +1015,19 @@ def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
             plane_point[i, k] = _NAN
             plane_normal[i, k] = _NAN
             continue
-        rotation = np.asfortranarray(placements[0, k, :3, :3])
-        force[i, k] = np.dot(rotation, wrenches[k, :3])
-        torque[i, k] = np.dot(rotation, wrenches[k, 3:])
-        origin[i, k] = placements[0, k, :3, 3]
-        plane_point[i, k] = placements[1, k, :3, 3]
-        plane_normal[i, k] = placements[1, k, :3, 2]
-    # numpy's sums (of up to 7 terms): from 0.0, term after term.
+        for j in range(3):
+            f = 0.0
+            t = 0.0
+            for m in range(3):
+                r = placements[0, k, j, m]
+                f += r * wrenches[k, m]
+                t += r * wrenches[k, 3 + m]
+            force[i, k, j] = f
+            torque[i, k, j] = t
+            origin[i, k, j] = placements[0, k, j, 3]
+            plane_point[i, k, j] = placements[1, k, j, 3]
+            plane_normal[i, k, j] = placements[1, k, j, 2]
+    # The sums from 0.0, contact after contact.
     f, o, t = force[i], origin[i], torque[i]
     total = contact_total[i]
     for j in range(3):
@@ -1041,11 +1050,11 @@ def contacts_row(i: int, placements: np.ndarray, wrenches: np.ndarray,
         if not in_polygon[k]:
             continue
         m = sole_sizes[k]
-        xy = np.dot(np.asfortranarray(placements[1, k, :2, :2]),
-                    np.ascontiguousarray(soles[k, :, :m])).T
-        for v in range(m):
-            sole_xy[i, count + v, 0] = xy[v, 0] + placements[1, k, 0, 3]
-            sole_xy[i, count + v, 1] = xy[v, 1] + placements[1, k, 1, 3]
+        sole = placements[1, k]
+        for v in range(m):  # R_S[:2, :2] (x, y) + p_S[:2]
+            x, y = soles[k, 0, v], soles[k, 1, v]
+            sole_xy[i, count + v, 0] = sole[0, 0] * x + sole[0, 1] * y + sole[0, 3]
+            sole_xy[i, count + v, 1] = sole[1, 0] * x + sole[1, 1] * y + sole[1, 3]
         upright = upright and placements[1, k, 2, 2] > 0.0
         count += m
         supporting += 1
