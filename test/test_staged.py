@@ -17,11 +17,12 @@ import dataclasses
 import pickle
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from helpers import PARAMS, ROOT, URDF
 from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
-from stability_monitor.core.criteria import Criteria
+from stability_monitor.core.criteria import Criteria, MeasuredBatch
 from stability_monitor.core.flags import (
     ACCELERATION_UNKNOWN,
     CONTACT_UNKNOWN,
@@ -194,3 +195,52 @@ def _zmp(events: list[InputEvent], capacity: int) -> np.ndarray:
         event.feed(session)
     session.finish()
     return np.concatenate([c.zmp for c in parts])
+
+
+def test_staged_contact_frames_are_pinocchios(messy: list[InputEvent]) -> None:
+    """The staged rows read each sole's placement from Pinocchio and compose a wrench frame
+    on the sole's body from it (``oMW = oMS SMW``), a read less a row; a wrench frame on
+    another body is read. Both against Pinocchio's placements of the row's configuration:
+    the left wrench in its F/T sensor's frame (4.5 cm above the sole, on the foot), the
+    right one in the shin's, every wrench the same values in its frame."""
+    force, torque = np.array([3.0, -2.0, 300.0]), np.array([0.4, -0.7, 0.2])
+    frames = {'left_foot': 'left_ft_sensor_link', 'right_foot': 'right_shin_link'}
+    events = [InputEvent(e.kind, e.log_time_ns,
+                         WrenchSample(e.sample.stamp_ns, frames[e.contact], force, torque)
+                         if isinstance(e.sample, WrenchSample) else e.sample, e.contact)
+              for e in messy[:6000]]
+    params = load_params(PARAMS)
+    robot = RobotModel(URDF)
+    monitor = StabilityMonitor(robot, params)
+    batches = []
+
+    def measured(batch: MeasuredBatch) -> None:
+        monitor.complete(batch)
+        batches.append(batch.head())
+
+    session = InputSession(monitor, lambda rows, arrivals: None, capacity=256,
+                           finish=measured)
+    for event in events:
+        event.feed(session)
+    session.finish()
+    model, data = robot.model, robot.model.createData()
+    rows = 0
+    for batch in batches:
+        for i in np.flatnonzero(~(batch.flags & FAILED).astype(bool)):
+            pin.forwardKinematics(model, data, batch.q[i])
+            for k, contact in enumerate(monitor.contact_names):
+                wrench = pin.updateFramePlacement(model, data,
+                                                  model.getFrameId(frames[contact]))
+                sole = pin.updateFramePlacement(model, data, monitor.contacts[k].frame_id)
+                np.testing.assert_allclose(batch.force[i, k], wrench.rotation @ force,
+                                           rtol=0, atol=1e-12)
+                np.testing.assert_allclose(batch.torque[i, k], wrench.rotation @ torque,
+                                           rtol=0, atol=1e-12)
+                np.testing.assert_allclose(batch.origin[i, k], wrench.translation,
+                                           rtol=0, atol=1e-14)
+                np.testing.assert_allclose(batch.plane_point[i, k], sole.translation,
+                                           rtol=0, atol=1e-14)
+                np.testing.assert_allclose(batch.plane_normal[i, k], sole.rotation[:, 2],
+                                           rtol=0, atol=1e-14)
+            rows += 1
+    assert rows > 1000

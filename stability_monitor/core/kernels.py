@@ -1128,7 +1128,26 @@ def base_rows(n: int, stamps: np.ndarray, restarts: np.ndarray, dts: np.ndarray,
 
 
 @njit(cache=True)
-def contact_rows(n: int, rows: np.ndarray, stamps: np.ndarray, restarts: np.ndarray,
+def compose_placement(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """The homogeneous product ``a b`` of two rigid placements (4, 4) into ``out``.
+
+    The bottom rows are ``(0, 0, 0, 1)``: the rotation ``R_a R_b``, the translation
+    ``R_a p_b + p_a``.
+    """
+    for r in range(3):
+        for col in range(4):
+            x = a[r, 0] * b[0, col] + a[r, 1] * b[1, col] + a[r, 2] * b[2, col]
+            out[r, col] = x + a[r, 3] if col == 3 else x
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True)
+def contact_rows(n: int, wrench_frames: np.ndarray, on_sole: np.ndarray,
+                 in_sole: np.ndarray, rows: np.ndarray, stamps: np.ndarray,
+                 restarts: np.ndarray,
                  dts: np.ndarray, flags: np.ndarray, q: np.ndarray,
                  velocity_known: np.ndarray, acceleration_known: np.ndarray,
                  com: np.ndarray, hg: np.ndarray, dhg: np.ndarray, placements: np.ndarray,
@@ -1147,7 +1166,10 @@ def contact_rows(n: int, rows: np.ndarray, stamps: np.ndarray, restarts: np.ndar
     """The contacts and rows of ``n`` staged rows, in order, into batch rows ``rows``.
 
     Per row, after Pinocchio placed its frames (``placements`` (n, 2, C, 4, 4)) and gave
-    its centroidal values (``com``, ``hg``, ``dhg``): the restart, contact detection
+    its centroidal values (``com``, ``hg``, ``dhg``): the placement of each wrench frame
+    on its sole's body (``on_sole[k, frame]``, ``wrench_frames`` (n, C)), composed from
+    the sole's as ``oMW = oMS SMW`` (``in_sole`` (C, F, 4, 4): ``SMW``); the restart,
+    contact detection
     (:func:`contact_states`, hysteresis in ``contact_state``), the row
     (:func:`measured_row`) and the contacts' summed wrench through the matched low-pass
     (:func:`low_pass_step`; state ``filter_*``, restarted when the sum is not finite).
@@ -1162,6 +1184,11 @@ def contact_rows(n: int, rows: np.ndarray, stamps: np.ndarray, restarts: np.ndar
     reported = np.zeros(c, dtype=np.bool_)
     in_polygon = np.zeros(c, dtype=np.bool_)
     for i in range(n):
+        for k in range(c):
+            frame = wrench_frames[i, k]
+            if has_wrench[i, k] and on_sole[k, frame]:
+                compose_placement(placements[i, 1, k], in_sole[k, frame],
+                                  placements[i, 0, k])
         if restarts[i] != RESTART_NONE:
             filter_stage = 0
             if restarts[i] == RESTART_JUMP:

@@ -197,6 +197,20 @@ class StabilityMonitor:
         self._has_wrench = np.zeros(count, dtype=bool)
         self._wrench_frames = [0] * count  # the frame of each contact's wrench
         self._sole_frames = [c.frame_id for c in self.contacts]
+        # A frame on the same body as a contact's sole (an ankle F/T sensor's), its
+        # placement in the sole frame: the staged rows read the sole's placement from
+        # Pinocchio and compose that frame's (kernels.contact_rows), a read less a row.
+        frames = self.model.frames
+        self._on_sole = np.zeros((count, len(frames)), dtype=bool)
+        self._in_sole = np.zeros((count, len(frames), 4, 4))
+        for k, sole_id in enumerate(self._sole_frames):
+            sole = frames[sole_id]
+            for fid, frame in enumerate(frames):
+                if frame.parentJoint == sole.parentJoint:
+                    self._on_sole[k, fid] = True
+                    self._in_sole[k, fid] = (sole.placement.actInv(frame.placement)
+                                             ).homogeneous
+        self._on_sole_lists = self._on_sole.tolist()
         self._wrench_state = np.zeros(count, dtype=np.int8)
         self._in_polygon = np.zeros(count, dtype=bool)
         self._normal_force = np.zeros(count)
@@ -576,20 +590,36 @@ class StabilityMonitor:
             base.filter.estimate, base.status, base.jerk, staged.wrenches,
             staged.has_wrench, MAX_FORCE, MAX_TORQUE, staged.wrench_state)
         velocity.stage, acceleration.stage, base.filter.stage = stages.tolist()
-        # Pinocchio: the centroidal values and, as it places the joints, the frames.
-        data = self.data
-        known = staged.acceleration_known[:n].tolist()
-        for s, (has_wrench, frames) in enumerate(zip(staged.has_wrench[:n].tolist(),
-                                                     staged.wrench_frames[:n].tolist(),
-                                                     strict=True)):
-            self._centroidal(staged.q[s], staged.v[s], staged.a[s] if known[s] else None)
-            staged.com[s] = data.com[0]
-            staged.hg[s] = data.hg.vector
-            staged.dhg[s] = data.dhg.vector
-            self._place_contacts(staged.placements[s], has_wrench, frames)
+        # Pinocchio, per row: the centroidal values (as :meth:`_centroidal`) and, as it
+        # places the joints, the soles of the contacts with a wrench, and the wrench
+        # frames not on a sole's body (the others are composed in contact_rows). The
+        # loop is the hottest Python of analyze and of the node: its names bound once.
+        model, data = self.model, self.data
+        rate, momentum = pin.computeCentroidalMomentumTimeVariation, pin.computeCentroidalMomentum
+        place = pin.updateFramePlacement
+        data_com, data_hg, data_dhg = data.com, data.hg, data.dhg
+        com, hg, dhg = staged.com, staged.hg, staged.dhg
+        sole_frames, on_sole = self._sole_frames, self._on_sole_lists
+        for s, (known, has_wrench, frames, q, v, a, placements) in enumerate(zip(
+                staged.acceleration_known[:n].tolist(), staged.has_wrench[:n].tolist(),
+                staged.wrench_frames[:n].tolist(), staged.q[:n], staged.v[:n],
+                staged.a[:n], staged.placements[:n], strict=True)):
+            if known:
+                rate(model, data, q, v, a)
+            else:
+                momentum(model, data, q, v)
+            com[s] = data_com[0]
+            hg[s] = data_hg.vector
+            dhg[s] = data_dhg.vector
+            for k, present in enumerate(has_wrench):
+                if present:
+                    placements[1, k] = place(model, data, sole_frames[k]).homogeneous
+                    if not on_sole[k][frames[k]]:
+                        placements[0, k] = place(model, data, frames[k]).homogeneous
         contact = self._contact_filter
         contact.stage = kernels.contact_rows(
-            n, staged.rows, staged.stamps, staged.restarts, staged.dts, staged.flags,
+            n, staged.wrench_frames, self._on_sole, self._in_sole,
+            staged.rows, staged.stamps, staged.restarts, staged.dts, staged.flags,
             staged.q, staged.velocity_known, staged.acceleration_known, staged.com,
             staged.hg, staged.dhg, staged.placements, staged.wrenches, staged.has_wrench,
             staged.wrench_state, self._thresholds, self._releases, self.support,
