@@ -10,10 +10,10 @@ the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.cl
 cores the files are written while the next batches are measured: each batch goes through
 a pipe (pickled; :class:`.child.Child`), sent by a thread so that the analysis does not
 wait for the child, and the child sends back what :meth:`~AnalysisFiles.close` returns or
-the error that stopped it. The figure is drawn by the child when it has been ahead of
-the analysis (it imported matplotlib while it would have waited for a batch), else by
-this process from the child's figure data (importing matplotlib while the child
-finishes): :attr:`FilesSpec.figure_in_child`. With :attr:`FilesSpec.finish_rows` the
+the error that stopped it, with the figure's data. The figure is drawn by a third
+process (:func:`.child.serve_figure`), which has imported matplotlib meanwhile on the CPU
+time the two others leave; without one, by this process (importing matplotlib while the
+child finishes). With :attr:`FilesSpec.finish_rows` the
 batches come as the session measured them (:class:`~.core.monitor.DetachedRows`, about
 2 kB a row) and the child's own monitor computes them (the staged rows, then the
 criteria): that work moves to the second core, which writing the files alone left half
@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .child import FILES, PROCESS_MIN_ROWS, Child, may_start
+from .child import FILES, PROCESS_MIN_ROWS, Child, early_figure_child, may_start
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import StabilityMonitorError, describe
@@ -68,7 +68,7 @@ class FilesSummary:
         events_csv: Path of ``events.csv`` (None until written).
         problems: How many rows each diagnostic flags (:func:`.diagnostics.summarize`).
         figure: The figure's data, when :meth:`AnalysisFiles.close` left the drawing to
-            the caller (the files process may: :class:`FilesProcess` then draws it).
+            the caller (the files process does: :class:`FilesProcess` then has it drawn).
     """
 
     rows: int = 0
@@ -98,12 +98,6 @@ class FilesSpec:
         title: The figure's title.
         finish_rows: The batches come detached (:meth:`.StabilityMonitor.detach`): a
             monitor made here from ``urdf`` and ``params`` computes them.
-        figure_in_child: Which process of a :class:`FilesProcess` draws the figure. None:
-            the files process once it has waited for a batch (it is then ahead of the
-            analysis: it imports matplotlib while it would wait, and the analysis has
-            nothing to draw at its end), else the analysis's process (which imports
-            matplotlib while the files process finishes). True / False: the files
-            process / the analysis's.
     """
 
     out_dir: Path
@@ -115,7 +109,6 @@ class FilesSpec:
     write_plot: bool = True
     title: str = ''
     finish_rows: bool = False
-    figure_in_child: bool | None = None
 
     @property
     def contacts(self) -> tuple[str, ...]:
@@ -274,8 +267,7 @@ def load_kernels() -> None:
     The kernels' types do not depend on the robot: the stock humanoid's monitor loads them
     all, and any robot's monitor is then made in milliseconds (make's warm-up compiles
     them so once at install). The files process does this before its spec comes, while
-    the analysis starts. Not matplotlib: it is imported when this process has time for it,
-    or by the analysis's process (:attr:`FilesSpec.figure_in_child`).
+    the analysis starts. Not matplotlib: the figure is drawn by another process.
     """
     from .core import RobotModel, StabilityMonitor, load_params
     from .io import output_bag, writer  # noqa: F401
@@ -295,12 +287,9 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         load_kernels()
     files: AnalysisFiles | None = None
     error = ''
-    draw = may_draw = False  # the figure, here
     try:
         spec = inbox.recv()
         files = AnalysisFiles(spec)
-        draw = spec.write_plot and spec.figure_in_child is True
-        may_draw = spec.write_plot and spec.figure_in_child is None
         gc.freeze()  # start-up's objects live to the end of this process (see analyze)
     except EOFError:
         return
@@ -321,15 +310,11 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
                 except Exception as err:
                     error = _describe(err)
                     files.abort()
-                if may_draw and not draw and not error and not inbox.poll():
-                    # Nothing waits: this process is ahead of the analysis.
-                    from . import plot  # noqa: F401 - matplotlib, in the time it would wait
-                    draw = True
             continue
         result: Any = None
         if files is not None and not error:
-            try:
-                result = files.close(draw=draw) if kind == 'close' else files.abort()
+            try:  # the figure's data in the summary: drawn by another process
+                result = files.close(draw=False) if kind == 'close' else files.abort()
             except Exception as err:
                 error = _describe(err)
         outbox.send(('error', error) if error else ('done', result))
@@ -351,10 +336,17 @@ class FilesProcess:
             error), or died.
     """
 
-    def __init__(self, spec: FilesSpec, child: Child | None = None) -> None:
+    def __init__(self, spec: FilesSpec, child: Child | None = None,
+                 figure: Child | None = None) -> None:
         self._child = Child(*FILES) if child is None else child
         self._spec = spec
         self._failed = ''
+        # The figure's process (:func:`.child.serve_figure`; None: drawn here).
+        self._figure: Child | None = None
+        if spec.write_plot:
+            self._figure = early_figure_child() if figure is None else figure
+        elif figure is not None:
+            figure.stop()
         # A thread sends the messages, so that this process goes on measuring while the
         # child is busy: a batch (2-3 MB pickled) is far more than a pipe's worth, so a
         # send waits until the child has read all of it, and the child starts late (its
@@ -384,20 +376,56 @@ class FilesProcess:
         self._queue.put(('add', rows, log_times))
 
     def close(self) -> FilesSummary:
-        """Finish the files in the child (and draw the figure here if it did not)."""
-        summary: FilesSummary = self._finish(('close',))
-        draw_figure(summary, self._spec)
+        """Finish the files in the child, then have the figure drawn."""
+        try:
+            summary: FilesSummary = self._finish(('close',))
+        except BaseException:
+            self._stop_figure()
+            raise
+        self._draw(summary)
         return summary
 
     def abort(self) -> None:
         """Stop the child, leaving the files as they are."""
+        self._stop_figure()
         with contextlib.suppress(StabilityMonitorError):
             self._finish(('abort',))
+
+    def _stop_figure(self) -> None:
+        figure, self._figure = self._figure, None
+        if figure is not None:
+            figure.stop()
+
+    def _draw(self, summary: FilesSummary) -> None:
+        """The figure by the figure's process, or here if there is none or it died."""
+        figure, self._figure = self._figure, None
+        if summary.figure is None or figure is None:
+            if figure is not None:
+                figure.stop()
+            draw_figure(summary, self._spec)
+            return
+        plot = self._spec.out_dir / 'stability.png'
+        answer = None
+        try:
+            figure.send((plot, summary.figure, self._spec.title, summary.events))
+            answer = figure.recv()
+        except (EOFError, OSError):
+            pass  # it died (a broken matplotlib there?): drawn here, as without it
+        finally:
+            figure.close()
+        if answer is None:
+            draw_figure(summary, self._spec)
+            return
+        kind, value = answer
+        if kind == 'error':
+            raise FilesError(f'cannot write the analysis files: {value}')
+        summary.plot = plot
+        summary.figure = None
 
     def _finish(self, message: tuple[Any, ...]) -> Any:
         value = None
         self._queue.put(message)
-        if message[0] == 'close' and self._spec.write_plot and not self._spec.figure_in_child:
+        if message[0] == 'close' and self._spec.write_plot and self._figure is None:
             from . import plot  # noqa: F401 - matplotlib, while the child finishes
         self._sender.join()
         try:
@@ -432,20 +460,26 @@ def use_process(requested: bool | None, rows: int) -> bool:
 
 
 def open_files(spec: FilesSpec, *, process: bool, robot: Any = None, fallback: bool = True,
-               child: Child | None = None) -> AnalysisFiles | FilesProcess:
+               child: Child | None = None, figure: Child | None = None
+               ) -> AnalysisFiles | FilesProcess:
     """:class:`FilesProcess` if ``process``, else :class:`AnalysisFiles` (with ``robot``).
 
-    ``child``: a files process started already (:func:`.child.early_files_child`), used
-    if ``process``, else stopped. A child that cannot be started (no ``sys.executable``,
+    ``child``, ``figure``: a files process and a figure process started already
+    (:func:`.child.early_files_child`, :func:`.child.early_figure_child`), used if
+    ``process``, else stopped. A child that cannot be started (no ``sys.executable``,
     no processes left) falls back to this process with ``fallback``, else raises
     :class:`FilesError`.
     """
-    if child is not None and not process:
-        child.stop()
+    if not process:
+        for started in (child, figure):
+            if started is not None:
+                started.stop()
     if process:
         try:
-            return FilesProcess(spec, child)
+            return FilesProcess(spec, child, figure)
         except OSError as err:
+            if figure is not None:
+                figure.stop()
             if not fallback:
                 raise FilesError(f'cannot start the process writing the files ({err}); '
                                  'files_process=False writes them in this one') from err

@@ -1,7 +1,8 @@
 """A helper process: a fresh interpreter running one function on two pipes.
 
 ``analyze`` writes its files in such a process while it measures
-(:mod:`.analysis_files`). A fresh interpreter (``python -c``), not
+(:mod:`.analysis_files`), and draws its figure in another (:func:`serve_figure`). A fresh
+interpreter (``python -c``), not
 ``multiprocessing``: its spawn runs the caller's main module again, so a script calling
 ``analyze`` without an ``if __name__ == '__main__'`` guard would start analyses
 recursively.
@@ -9,8 +10,10 @@ recursively.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import signal
 import subprocess
 import sys
 from multiprocessing.connection import Connection
@@ -19,6 +22,13 @@ from typing import Any
 
 #: The files' process of ``analyze``: :func:`.analysis_files._serve`.
 FILES = ('stability_monitor.analysis_files', '_serve')
+
+#: The figure's process of ``analyze``: :func:`serve_figure`.
+FIGURE = ('stability_monitor.child', 'serve_figure')
+
+#: The figure process's niceness: it imports matplotlib on the CPU time the analysis's
+#: two processes leave (see :func:`serve_figure`).
+FIGURE_NICENESS = 19
 
 #: Rows from which ``analyze`` writes its files in that process (its start-up, about a
 #: second, pays off) [rows]; a shorter bag's are written in the analysis's process.
@@ -148,3 +158,43 @@ def _most_messages(bag_dir: Path) -> int:
         return max(int(topic['message_count']) for topic in topics)
     except Exception:  # no metadata (a recording cut short), another layout
         return PROCESS_MIN_ROWS
+
+
+def early_figure_child() -> Child | None:
+    """``analyze``'s figure process (:func:`serve_figure`), started now; None if it cannot."""
+    try:
+        return Child(*FIGURE)
+    except OSError:
+        return None
+
+
+def serve_figure(inbox: Connection, outbox: Connection) -> None:
+    """The figure's process: matplotlib imported at the lowest priority, then the figure.
+
+    The figure needs every row, so it is drawn at the end; importing matplotlib (a third
+    of a second or more) is not: this process does it at the start, at niceness
+    :data:`FIGURE_NICENESS`, so it runs on what CPU time the analysis and the files'
+    process leave (the one waiting for the other, their start-ups) instead of after the
+    last row. It imports no numba and no Pinocchio. Then it receives
+    ``(path, figure data, title, events)``, draws, and answers ``('done', None)`` or
+    ``('error', what)``; it ends without drawing when the analysis closes the pipe. (The
+    drawing too runs at that niceness: by then the analysis only waits for it.)
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
+    with contextlib.suppress(OSError):
+        os.nice(FIGURE_NICENESS)
+    from .core.errors import describe
+    from .plot import plot_analysis
+
+    try:
+        path, figure, title, events = inbox.recv()
+    except EOFError:
+        return
+    try:
+        plot_analysis(figure, path, title=title, events=events)
+    except OSError as err:  # the file: said as the files' process says it
+        outbox.send(('error', str(err)))
+    except Exception as err:
+        outbox.send(('error', describe(err)))
+    else:
+        outbox.send(('done', None))

@@ -6,6 +6,7 @@ import csv
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -222,11 +223,14 @@ def test_a_files_process_started_early_is_used_or_stopped(standing_bag: Path,
     assert early_files_child(standing_bag) is None  # 400 samples
 
 
-def test_files_that_cannot_be_written_are_an_error(standing_bag: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize('name', ['stability.csv', 'stability.png'])
+def test_files_that_cannot_be_written_are_an_error(standing_bag: Path, tmp_path: Path,
+                                                   name: str) -> None:
+    """The same error whichever process writes the file (the PNG: the figure's)."""
     params = load_params(PARAMS)
     for process in (False, True):
         out = tmp_path / str(process)
-        (out / 'stability.csv').mkdir(parents=True)  # a folder where the file goes
+        (out / name).mkdir(parents=True)  # a folder where the file goes
         with pytest.raises(StabilityMonitorError, match='cannot write the analysis files: '
                            r'\[Errno 21\] Is a directory'):
             analyze(standing_bag, params, out_dir=out, files_process=process)
@@ -248,37 +252,64 @@ def test_a_dead_files_process_is_an_error(standing_bag: Path, tmp_path: Path,
                 batch_size=50)
 
 
-@pytest.mark.parametrize('figure_in_child', [True, False, None])
+@pytest.mark.parametrize('figure', ['its process', 'none', 'dead'])
 def test_the_figure_is_the_same_whichever_process_draws_it(
         standing_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        figure_in_child: bool | None) -> None:
-    """The files process draws the figure (asked, or having waited for a batch) or hands
-    its data to the analysis's process: the same PNG as written in one process."""
-    import functools
-
-    from stability_monitor import analysis_files
-    from stability_monitor import analyze as analyze_module
+        figure: str) -> None:
+    """With the files in a child, the figure is drawn by a third process; without one (it
+    could not start) or when it died, by the analysis's process: the same PNG as written
+    in one process."""
+    from stability_monitor import analysis_files, child
 
     params = load_params(PARAMS)
     here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
                    batch_size=64)
-    monkeypatch.setattr(analyze_module, 'FilesSpec', functools.partial(
-        analysis_files.FilesSpec, figure_in_child=figure_in_child))
-    handed_over = []
+    drawn_here = []
     draw = analysis_files.draw_figure
 
     def draw_here(summary: analysis_files.FilesSummary, spec: analysis_files.FilesSpec
                   ) -> None:
-        handed_over.append(summary.figure is not None)
+        drawn_here.append(summary.figure is not None)
         draw(summary, spec)
     monkeypatch.setattr(analysis_files, 'draw_figure', draw_here)
-    child = analyze(standing_bag, params, out_dir=tmp_path / 'child', files_process=True,
-                    batch_size=64)
-    assert child.plot is not None
+    started = None
+    if figure == 'none':
+        monkeypatch.setattr(analysis_files, 'early_figure_child', lambda: None)
+    elif figure == 'dead':
+        started = child.early_figure_child()
+        assert started is not None
+        started.process.kill()
+        started.process.wait()
+    there = analyze(standing_bag, params, out_dir=tmp_path / 'there', files_process=True,
+                    batch_size=64, figure_child=started)
+    assert there.plot is not None
     assert here.plot is not None
-    assert child.plot.read_bytes() == here.plot.read_bytes()
-    if figure_in_child is not None:
-        assert handed_over == [not figure_in_child]
+    assert there.plot.read_bytes() == here.plot.read_bytes()
+    assert drawn_here == ([] if figure == 'its process' else [True])
+
+
+def test_the_figure_process_imports_matplotlib_at_the_lowest_priority() -> None:
+    """It imports no numba and no Pinocchio (the figure's modules read criteria without
+    the kernels), runs at niceness 19, and ends without drawing when the pipes close."""
+    from stability_monitor.child import FIGURE_NICENESS, early_figure_child
+
+    done = subprocess.run(
+        [sys.executable, '-c', 'import sys, stability_monitor.plot; '
+         'print(*(name in sys.modules for name in ("numba", "pinocchio", "matplotlib")))'],
+        capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.split() == ['False', 'False', 'True']
+    started = early_figure_child()
+    assert started is not None
+    stat = Path(f'/proc/{started.process.pid}/stat')
+    niceness = None
+    for _ in range(200):
+        fields = stat.read_text().rsplit(')', 1)[1].split()
+        niceness = int(fields[16])  # the 19th field of /proc/PID/stat
+        if niceness == FIGURE_NICENESS:
+            break
+        time.sleep(0.05)
+    assert niceness == FIGURE_NICENESS
+    assert started.close() == 0  # no figure asked: it ends
 
 
 def test_a_script_without_a_main_guard_can_analyze(standing_bag: Path, tmp_path: Path) -> None:

@@ -17,9 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from . import kernels
 from .flags import FAILED, WRENCH_MISSING
-from .kernels import CAPTURE_POINT, COP, FRI, GCOM, GROUND_POINTS, ZMP, ZRAM
+from .layout import CAPTURE_POINT, COP, FRI, GCOM, GROUND_POINTS, ZMP, ZRAM
 
 __all__ = ['GROUND_POINTS', 'Criteria', 'MeasuredBatch', 'compute_criteria', 'warm_up']
 
@@ -162,6 +161,8 @@ def compute_criteria(batch: MeasuredBatch, *, mass: float, gravity: float,
         support: (C,) whether each contact counts in the support polygon.
         friction_coefficients: (C,) each contact's ``mu``.
     """
+    from . import kernels  # numba: not for what only reads criteria (see .layout)
+
     n = batch.size
     c = batch.force.shape[1]
     flags = np.empty(n, dtype=np.int64)
@@ -221,6 +222,8 @@ def warm_up() -> bool:
     Returns:
         Whether it had to be compiled (nothing usable in the cache).
     """
+    from . import kernels
+
     before = cache_misses((kernels.criteria_rows,))
     batch = MeasuredBatch(1, 1, 1)
     batch.failed(0)  # the row over

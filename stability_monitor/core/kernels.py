@@ -37,14 +37,11 @@ from .flags import (
     ZMP_OUTSIDE,
     ZRAM_OUTSIDE,
 )
+from .layout import CAPTURE_POINT, COP, FRI, GCOM, ZMP, ZRAM
 
 #: Below this normal force [N] a ground point is undefined.
 MIN_NORMAL_FORCE = 1e-6
 
-#: The ground points, in the kernels' order (``points[:, k]``, ``margins[:, k]``); each has
-#: a signed margin. Their names, topics and CSV columns: :mod:`stability_monitor.quantities`.
-GROUND_POINTS = ('cop', 'zmp', 'fri', 'zram', 'gcom', 'capture_point')
-COP, ZMP, FRI, ZRAM, GCOM, CAPTURE_POINT = range(len(GROUND_POINTS))
 
 _NAN = math.nan
 
@@ -295,7 +292,7 @@ def criteria_rows(n: int, mass: float, gravity: float, h: float, support: np.nda
     unbalanced moment. With ``|R_z|`` below :data:`FLIGHT_FRACTION` of the weight
     (measured, or the model's ground part) the ground points are undefined (flight).
 
-    ``points`` (n, P, 2) receives the ground points in :data:`GROUND_POINTS` order,
+    ``points`` (n, P, 2) receives the ground points in :data:`.layout.GROUND_POINTS` order,
     ``vectors3`` (n, :data:`VECTORS`, 3) the vectors named above it, ``per_contact``
     (n, C, 6) the per-contact outputs, ``residuals`` (n, 2) the strategies' residuals.
 
