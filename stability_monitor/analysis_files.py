@@ -262,7 +262,9 @@ def draw_figure(summary: FilesSummary, spec: FilesSpec) -> None:
 
 
 def load_kernels() -> None:
-    """Import what the files of an analysis need and load (or compile) the kernels.
+    """Import what the files of an analysis need; load the kernels; make the serializers.
+
+    The output bag's serializers: :func:`.io.output_bag.warm_up`.
 
     The kernels' types do not depend on the robot: the stock humanoid's monitor loads them
     all, and any robot's monitor is then made in milliseconds (make's warm-up compiles
@@ -278,6 +280,7 @@ def load_kernels() -> None:
                      load_params(share_path('config', 'sm_humanoid.yaml')))
     RowFormatter(('a',), 1).format(np.zeros(1, dtype=np.int64), np.ones((1, 1), dtype=bool),
                                    np.ones((1, 1)))
+    output_bag.warm_up()
 
 
 def _serve(inbox: Connection, outbox: Connection) -> None:

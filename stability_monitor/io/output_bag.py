@@ -7,8 +7,19 @@ import numpy as np
 from ..core import Params, RobotModel
 from ..core.criteria import Criteria
 from ..outputs import POLYGON, POLYGON_TOPIC, polygon_points, stream_values, streams
+from ..quantities import POINTS
 from .cdr import StampedEncoder
-from .scene import MARKER_ARRAY, STRING, TF_MESSAGE, RobotTf, markers, markers_period_ns, string
+from .decode import typestore
+from .scene import (
+    MARKER_ARRAY,
+    STRING,
+    TF_MESSAGE,
+    RobotTf,
+    markers,
+    markers_period_ns,
+    serialize_markers,
+    string,
+)
 from .writer import McapWriter
 
 #: The node's default namespace: the output topics' prefix in the bag.
@@ -84,3 +95,19 @@ class OutputBag:
                 self._last_markers = stamp
                 marker_rows.append(i)
         return tf_rows, marker_rows
+
+
+def warm_up() -> None:
+    """Make now what the output bag's first batch would make (a tenth of a second).
+
+    ``rosbags``' type store, its serializers of the messages built through it (the
+    robot's description, the markers' and ``/tf``'s templates) and the schemas' texts.
+    The files process does this while it waits for its spec.
+    """
+    store = typestore()
+    string('')
+    serialize_markers(0, 'world', [(0, (0.0, 0.0, 0.0))] * len(POINTS), 0, [])
+    store.serialize_cdr(store.types[TF_MESSAGE](transforms=[]), TF_MESSAGE)
+    for msgtype in {s.msgtype for s in streams(('contact',))} | {POLYGON, MARKER_ARRAY,
+                                                                  TF_MESSAGE, STRING}:
+        store.generate_msgdef(msgtype, ros_version=2)
