@@ -12,6 +12,8 @@ Pinocchio's ``exp6``.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -283,3 +285,25 @@ def test_advance_pose_is_pinocchios_exp6() -> None:
         expected = pin.SE3ToXYZQUAT(pin.XYZQUATToSE3(pose) * pin.exp6(pin.Motion(twist * dt)))
         worst = max(worst, float(np.abs(out - expected).max()))
     assert worst < 1e-13
+
+
+def test_the_kernels_load_without_scipys_blas_and_numba_keeps_it() -> None:
+    """numba's BLAS probe (importing ``scipy.linalg``, a fifth of a start-up) is skipped:
+    no kernel of ours needs BLAS. A function compiled later with ``np.dot`` still gets it
+    (numba imports scipy's BLAS for it), and computes the product."""
+    program = (
+        'import sys\n'
+        'import numpy as np\n'
+        'from stability_monitor.core.monitor import StabilityMonitor\n'
+        'from stability_monitor.core import RobotModel, load_params\n'
+        'from stability_monitor.resources import share_path\n'
+        'StabilityMonitor(RobotModel(share_path("urdf", "sm_humanoid.urdf")),\n'
+        '                 load_params(share_path("config", "sm_humanoid.yaml")))\n'
+        'print("scipy.linalg" in sys.modules)\n'
+        'import numba\n'
+        'product = numba.njit(lambda a, b: np.dot(a, b))\n'
+        'print(product(np.arange(4.0).reshape(2, 2), np.array([1.0, 2.0])).tolist())\n')
+    done = subprocess.run([sys.executable, '-c', program], capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split('\n')[:2] == ['False', '[2.0, 8.0]']

@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .flags import (
     ACCELERATION_UNKNOWN,
@@ -37,6 +36,7 @@ from .flags import (
     ZMP_OUTSIDE,
     ZRAM_OUTSIDE,
 )
+from .jit import njit
 from .layout import CAPTURE_POINT, COP, FRI, GCOM, ZMP, ZRAM
 
 #: Below this normal force [N] a ground point is undefined.
@@ -786,7 +786,12 @@ def advance_pose(pose: np.ndarray, twist: np.ndarray, dt: float, out: np.ndarray
     _rotation_of_quaternion(pose[3], pose[4], pose[5], pose[6], start)
     for r in range(3):
         out[r] = pose[r] + start[r, 0] * step[0] + start[r, 1] * step[1] + start[r, 2] * step[2]
-    quaternion_of_rotation(np.dot(start, increment), out[3:])
+    rotation = np.empty((3, 3))  # R_0 R, without BLAS (see .jit)
+    for r in range(3):
+        for col in range(3):
+            rotation[r, col] = (start[r, 0] * increment[0, col] + start[r, 1] * increment[1, col]
+                                + start[r, 2] * increment[2, col])
+    quaternion_of_rotation(rotation, out[3:])
 
 
 @njit(cache=True)

@@ -25,7 +25,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
+
+from ..core.jit import njit
 
 #: ``10**k`` for k = 0..308, each the double nearest to it (Python's own parsing).
 _POW10 = np.array([float(f'1e{k}') for k in range(309)])
