@@ -17,7 +17,10 @@ measures, in the same run:
 Run: ``python bench/bench_analyze.py [--seconds 60] [--cache DIR]``; with
 ``--against TREE [--rounds 3]`` this tree and another one (a git worktree of an older
 commit, recent enough to run this file) run in turn instead: the CLI and the per-sample
-stages of each, the comparison this machine's drift allows.
+stages of each, the comparison this machine's drift allows. With ``--pairs N`` the
+baseline and the CLI run in turn, N times: each pair's ratio (the two a few seconds
+apart, where the machine's speed changes by 2x within minutes) and their median (with
+``--against TREE`` too, that tree's CLI in pairs of its own, in turn with this one's).
 """
 
 from __future__ import annotations
@@ -366,6 +369,31 @@ def alternate(name: str, path: Path, params_file: Path, urdf: Path | None, other
               f'fastest {min(values):.2f} s')
 
 
+def pairs(name: str, path: Path, params_file: Path, urdf: Path | None, count: int,
+          other: Path | None = None) -> None:
+    """The baseline and the CLI in turn, ``count`` times: each pair's ratio, the median.
+
+    With ``other`` (a tree), its CLI too, each in a pair of its own, in turn with ours.
+    """
+    print(f'\n## {name}: the baseline and the CLI in turn')
+    print('| pair | tree | baseline [s] | CLI, all outputs [s] | ratio |\n'
+          '|---|---|---|---|---|')
+    trees: dict[str, Path | None] = {'this tree': None}
+    if other is not None:
+        trees[str(other)] = other.resolve()
+    ratios: dict[str, list[float]] = {label: [] for label in trees}
+    for k in range(count):
+        for label, tree in trees.items():
+            base_s = baseline(path)[0]
+            cli_s = cli(path, params_file, urdf, tree)[0]
+            ratios[label].append(cli_s / base_s)
+            print(f'| {k + 1} | {label} | {base_s:.2f} | {cli_s:.2f} | '
+                  f'{ratios[label][-1]:.2f} |', flush=True)
+    for label, values in ratios.items():
+        print(f'{label}: median ratio {statistics.median(values):.2f} (from '
+              f'{min(values):.2f} to {max(values):.2f})')
+
+
 def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
     base_s, samples = baseline(path)
     params = load_params(params_file)
@@ -403,6 +431,8 @@ def main() -> None:
                         help='another tree of the project (git worktree or archive): it and '
                         'this one run in turn, --rounds times, instead')
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--pairs', type=int, metavar='N',
+                        help='the baseline and the CLI in turn, N times, instead')
     parser.add_argument('--cli-only', action='store_true',
                         help='with --against: time the CLI alone (no per-sample stages)')
     parser.add_argument('--stages', nargs=3, metavar=('BAG', 'PARAMS', 'URDF'),
@@ -414,6 +444,8 @@ def main() -> None:
         return
     report = run if args.against is None else (
         lambda *bag: alternate(*bag, args.against, args.rounds, args.cli_only))
+    if args.pairs:
+        report = lambda *bag: pairs(*bag, args.pairs, args.against)  # noqa: E731
     args.cache.mkdir(parents=True, exist_ok=True)
     ours = args.cache / f'sm_humanoid_{args.seconds:.0f}s'
     if not ours.exists():
