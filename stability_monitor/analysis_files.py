@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .child import FILES, PROCESS_MIN_ROWS, Child, early_figure_child, may_start
+from .child import FILES, PROCESS_MIN_ROWS, Child, early_figure_child, may_start, recv, send
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import StabilityMonitorError, describe
@@ -291,7 +291,7 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
     files: AnalysisFiles | None = None
     error = ''
     try:
-        spec = inbox.recv()
+        spec = recv(inbox)
         files = AnalysisFiles(spec)
         gc.freeze()  # start-up's objects live to the end of this process (see analyze)
     except EOFError:
@@ -300,7 +300,7 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         error = _describe(err)
     while True:
         try:
-            message = inbox.recv()
+            message = recv(inbox)
         except EOFError:  # the analysis died: leave the files as they are
             if files is not None:
                 files.abort()
@@ -320,7 +320,7 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
                 result = files.close(draw=False) if kind == 'close' else files.abort()
             except Exception as err:
                 error = _describe(err)
-        outbox.send(('error', error) if error else ('done', result))
+        send(outbox, ('error', error) if error else ('done', result))
         return
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -49,7 +50,8 @@ class Child:
     """Start ``module.function(inbox, outbox)`` in a new interpreter; talk to it.
 
     The child receives what :meth:`send` sends on its ``inbox`` and answers on its
-    ``outbox``; when this process goes away, its ``inbox.recv()`` raises ``EOFError``.
+    ``outbox`` (:func:`send`, :func:`recv`); when this process goes away, its
+    ``recv(inbox)`` raises ``EOFError``.
 
     Raises:
         OSError: the interpreter cannot be started.
@@ -88,7 +90,7 @@ class Child:
         Raises:
             OSError: the child is gone (``BrokenPipeError``).
         """
-        self._outbox.send(message)
+        send(self._outbox, message)
 
     def recv(self) -> Any:
         """The child's next message.
@@ -96,7 +98,8 @@ class Child:
         Raises:
             EOFError: the child is gone.
         """
-        return self._inbox.recv()
+        return recv(self._inbox)
+
 
     def stop(self) -> None:
         """Kill the child (not needed after all) and close the pipes."""
@@ -115,6 +118,43 @@ class Child:
             self.process.kill()
             return self.process.wait()
 
+
+def send(connection: Connection, message: Any) -> None:
+    """Pickle ``message`` to ``connection``, its arrays' memory written as it is.
+
+    Pickle protocol 5 with the arrays out of band: a batch's arrays (4 MB for 2048 Talos
+    rows) go from their own memory to the pipe, not copied into a pickle first (that
+    copy cost the analysis 3 us a row, a tenth of its work). :func:`recv` reads it.
+
+    Raises:
+        OSError: the other end is gone (``BrokenPipeError``).
+    """
+    buffers: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(message, protocol=5, buffer_callback=buffers.append)
+    views = [buffer.raw() for buffer in buffers]
+    connection.send_bytes(pickle.dumps([view.nbytes for view in views], protocol=5))
+    connection.send_bytes(data)
+    for view in views:
+        connection.send_bytes(view)
+
+
+def recv(connection: Connection) -> Any:
+    """A message :func:`send` wrote: its arrays in buffers of their own, writable.
+
+    Raises:
+        EOFError: the other end is gone.
+    """
+    sizes = pickle.loads(connection.recv_bytes())
+    data = connection.recv_bytes()
+    buffers = []
+    for size in sizes:
+        buffer = bytearray(size)
+        if size:
+            connection.recv_bytes_into(buffer)
+        else:
+            connection.recv_bytes()
+        buffers.append(buffer)
+    return pickle.loads(data, buffers=buffers)
 
 def may_start() -> bool:
     """Whether a helper process would run beside this one.
@@ -187,14 +227,14 @@ def serve_figure(inbox: Connection, outbox: Connection) -> None:
     from .plot import plot_analysis
 
     try:
-        path, figure, title, events = inbox.recv()
+        path, figure, title, events = recv(inbox)
     except EOFError:
         return
     try:
         plot_analysis(figure, path, title=title, events=events)
     except OSError as err:  # the file: said as the files' process says it
-        outbox.send(('error', str(err)))
+        send(outbox, ('error', str(err)))
     except Exception as err:
-        outbox.send(('error', describe(err)))
+        send(outbox, ('error', describe(err)))
     else:
-        outbox.send(('done', None))
+        send(outbox, ('done', None))

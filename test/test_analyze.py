@@ -614,3 +614,32 @@ def test_a_files_process_that_cannot_start(standing_bag: Path, tmp_path: Path,
     with pytest.raises(StabilityMonitorError, match=r'cannot start the process writing the '
                        r'files .*files_process=False'):
         analyze(standing_bag, params, out_dir=tmp_path / 'asked', files_process=True)
+
+
+def test_messages_to_a_helper_process_keep_their_arrays() -> None:
+    """A batch goes through the pipe with its arrays out of band (pickle protocol 5):
+    they come back equal and writable (the files process writes the rows into them),
+    empty and strided ones too; the other end gone is EOFError."""
+    import multiprocessing
+    import threading
+
+    from stability_monitor.child import recv, send
+
+    reading, writing = multiprocessing.Pipe(duplex=False)
+    message = ('add', {'q': np.arange(600_000.0).reshape(-1, 6), 'empty': np.zeros((0, 3)),
+                       'strided': np.arange(20.0)[::3], 'flags': np.ones(7, dtype=bool)},
+               [1, 2, 3])
+    sender = threading.Thread(target=send, args=(writing, message))
+    sender.start()  # 4.8 MB: more than the pipe holds
+    kind, arrays, times = recv(reading)
+    sender.join()
+    assert (kind, times) == ('add', [1, 2, 3])
+    for name, sent in message[1].items():
+        got = arrays[name]
+        assert got.dtype == sent.dtype, name
+        assert np.array_equal(got, sent), name
+        assert got.flags.writeable, name
+    arrays['q'][0, 0] = -1.0
+    writing.close()
+    with pytest.raises(EOFError):
+        recv(reading)
