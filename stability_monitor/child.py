@@ -15,6 +15,7 @@ import multiprocessing
 import os
 import pickle
 import signal
+import struct
 import subprocess
 import sys
 from multiprocessing.connection import Connection
@@ -123,38 +124,59 @@ def send(connection: Connection, message: Any) -> None:
     """Pickle ``message`` to ``connection``, its arrays' memory written as it is.
 
     Pickle protocol 5 with the arrays out of band: a batch's arrays (4 MB for 2048 Talos
-    rows) go from their own memory to the pipe, not copied into a pickle first (that
-    copy cost the analysis 3 us a row, a tenth of its work). :func:`recv` reads it.
+    rows) go from their own memory into the pipe, not copied into a pickle first (that
+    copy cost the analysis 5 us a row, a seventh of its work). The frame: the number of
+    parts and their sizes (little-endian u64), then the pickle and each array's bytes.
+    :func:`recv` reads it.
 
     Raises:
         OSError: the other end is gone (``BrokenPipeError``).
     """
     buffers: list[pickle.PickleBuffer] = []
     data = pickle.dumps(message, protocol=5, buffer_callback=buffers.append)
-    views = [buffer.raw() for buffer in buffers]
-    connection.send_bytes(pickle.dumps([view.nbytes for view in views], protocol=5))
-    connection.send_bytes(data)
-    for view in views:
-        connection.send_bytes(view)
+    parts = [memoryview(data), *(buffer.raw() for buffer in buffers)]
+    fd = connection.fileno()
+    _write(fd, memoryview(struct.pack(f'<Q{len(parts)}Q', len(parts),
+                                      *(part.nbytes for part in parts))))
+    for part in parts:
+        _write(fd, part)
 
 
 def recv(connection: Connection) -> Any:
     """A message :func:`send` wrote: its arrays in buffers of their own, writable.
 
+    Each part is read from the pipe straight into its buffer (``Connection``'s own
+    reading copies a message twice more, through 64 kB pieces).
+
     Raises:
         EOFError: the other end is gone.
     """
-    sizes = pickle.loads(connection.recv_bytes())
-    data = connection.recv_bytes()
-    buffers = []
-    for size in sizes:
-        buffer = bytearray(size)
-        if size:
-            connection.recv_bytes_into(buffer)
-        else:
-            connection.recv_bytes()
-        buffers.append(buffer)
+    fd = connection.fileno()
+    (count,) = _U64.unpack(_read(fd, 8))
+    sizes = struct.unpack(f'<{count}Q', _read(fd, 8 * count))
+    data, *buffers = (_read(fd, size) for size in sizes)
     return pickle.loads(data, buffers=buffers)
+
+
+_U64 = struct.Struct('<Q')
+
+
+def _write(fd: int, view: memoryview) -> None:
+    view = view.cast('B')
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _read(fd: int, size: int) -> bytearray:
+    buffer = bytearray(size)
+    view = memoryview(buffer)
+    while view:
+        got = os.readv(fd, [view])
+        if not got:
+            raise EOFError('the other end of the pipe is gone')
+        view = view[got:]
+    return buffer
+
 
 def may_start() -> bool:
     """Whether a helper process would run beside this one.
