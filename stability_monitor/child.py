@@ -215,7 +215,8 @@ def _most_messages(bag_dir: Path) -> int:
     try:
         import yaml
 
-        info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+        info = yaml.load((bag_dir / 'metadata.yaml').read_text(),  # a safe loader, in C
+                         Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
         topics = info['rosbag2_bagfile_information']['topics_with_message_count']
         return max(int(topic['message_count']) for topic in topics)
     except Exception:  # no metadata (a recording cut short), another layout

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .core.errors import StabilityMonitorError
-from .core.params import load_params
 
 if TYPE_CHECKING:
     from .analyze import AnalysisSummary
@@ -76,6 +75,7 @@ def _analyze(args: argparse.Namespace) -> int:
     figure_child = (early_figure_child() if files_child is not None and not args.no_plot
                     else None)
     from .analyze import analyze
+    from .core.params import load_params
 
     params = load_params(args.params)
     with _progress('analyzing', 'samples', args.quiet) as progress:
@@ -140,6 +140,7 @@ def _batch(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     from .check import check
+    from .core.params import load_params
 
     findings = check(args.bag, load_params(args.params), urdf=args.urdf)
     for finding in findings:

@@ -12,19 +12,23 @@ from .errors import (
     ModelError,
     StabilityMonitorError,
 )
-from .params import ContactParams, Params, load_params, params_from_flat
-from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
 
 if TYPE_CHECKING:
     from .criteria import GROUND_POINTS
     from .model import RobotModel
     from .monitor import StabilityMonitor
+    from .params import ContactParams, Params, load_params, params_from_flat
+    from .samples import JointStateSample, OdometrySample, Sample, WrenchSample
     from .session import InputSession
 
-#: Loaded on first use (Pinocchio and numba): ``stability-monitor --help``, ``play`` and
-#: the parameter checks start without them.
+#: Loaded on first use (Pinocchio and numba; the parameters and samples: numpy and YAML):
+#: ``stability-monitor --help``, ``play`` and the parameter checks start without the
+#: first, and ``analyze`` starts its helper processes before any (``cli``).
 _LAZY = {'GROUND_POINTS': 'criteria', 'RobotModel': 'model', 'StabilityMonitor': 'monitor',
-         'InputSession': 'session'}
+         'InputSession': 'session', 'ContactParams': 'params', 'Params': 'params',
+         'load_params': 'params', 'params_from_flat': 'params',
+         'JointStateSample': 'samples', 'OdometrySample': 'samples', 'Sample': 'samples',
+         'WrenchSample': 'samples'}
 
 
 def __getattr__(name: str) -> Any:
