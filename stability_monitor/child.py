@@ -126,8 +126,11 @@ def send(connection: Connection, message: Any) -> None:
     Pickle protocol 5 with the arrays out of band: a batch's arrays (4 MB for 2048 Talos
     rows) go from their own memory into the pipe, not copied into a pickle first (that
     copy cost the analysis 5 us a row, a seventh of its work). The frame: the number of
-    parts and their sizes (little-endian u64), then the pickle and each array's bytes.
-    :func:`recv` reads it.
+    parts and their sizes (little-endian u64), then the pickle and each array's bytes,
+    all in as few ``writev`` calls as the pipe takes: a sender thread that came back to
+    Python after each part waited for the analysis's thread to hand over the
+    interpreter (up to 5 ms a time, a batch has 35 parts), and the files process with
+    it. :func:`recv` reads it.
 
     Raises:
         OSError: the other end is gone (``BrokenPipeError``).
@@ -135,47 +138,53 @@ def send(connection: Connection, message: Any) -> None:
     buffers: list[pickle.PickleBuffer] = []
     data = pickle.dumps(message, protocol=5, buffer_callback=buffers.append)
     parts = [memoryview(data), *(buffer.raw() for buffer in buffers)]
-    fd = connection.fileno()
-    _write(fd, memoryview(struct.pack(f'<Q{len(parts)}Q', len(parts),
-                                      *(part.nbytes for part in parts))))
-    for part in parts:
-        _write(fd, part)
+    header = struct.pack(f'<Q{len(parts)}Q', len(parts), *(part.nbytes for part in parts))
+    _write(connection.fileno(), [memoryview(header), *parts])
 
 
 def recv(connection: Connection) -> Any:
     """A message :func:`send` wrote: its arrays in buffers of their own, writable.
 
-    Each part is read from the pipe straight into its buffer (``Connection``'s own
+    The parts are read from the pipe straight into their buffers (``Connection``'s own
     reading copies a message twice more, through 64 kB pieces).
 
     Raises:
         EOFError: the other end is gone.
     """
     fd = connection.fileno()
-    (count,) = _U64.unpack(_read(fd, 8))
-    sizes = struct.unpack(f'<{count}Q', _read(fd, 8 * count))
-    data, *buffers = (_read(fd, size) for size in sizes)
+    (count,) = _U64.unpack(_read(fd, [bytearray(8)])[0])
+    sizes = struct.unpack(f'<{count}Q', _read(fd, [bytearray(8 * count)])[0])
+    data, *buffers = _read(fd, [bytearray(size) for size in sizes])
     return pickle.loads(data, buffers=buffers)
 
 
 _U64 = struct.Struct('<Q')
 
-
-def _write(fd: int, view: memoryview) -> None:
-    view = view.cast('B')
-    while view:
-        view = view[os.write(fd, view):]
+#: Buffers a ``writev`` or ``readv`` call takes at most.
+_IOV_MAX = 1024
 
 
-def _read(fd: int, size: int) -> bytearray:
-    buffer = bytearray(size)
-    view = memoryview(buffer)
-    while view:
-        got = os.readv(fd, [view])
+def _write(fd: int, parts: list[memoryview]) -> None:
+    views = [part.cast('B') for part in parts if part.nbytes]
+    while views:
+        written = os.writev(fd, views[:_IOV_MAX])
+        while views and written >= views[0].nbytes:
+            written -= views.pop(0).nbytes
+        if written:
+            views[0] = views[0][written:]
+
+
+def _read(fd: int, buffers: list[bytearray]) -> list[bytearray]:
+    views = [memoryview(buffer) for buffer in buffers if buffer]
+    while views:
+        got = os.readv(fd, views[:_IOV_MAX])
         if not got:
             raise EOFError('the other end of the pipe is gone')
-        view = view[got:]
-    return buffer
+        while views and got >= views[0].nbytes:
+            got -= views.pop(0).nbytes
+        if got:
+            views[0] = views[0][got:]
+    return buffers
 
 
 def may_start() -> bool:
