@@ -417,7 +417,8 @@ def run(name: str, path: Path, params_file: Path, urdf: Path | None) -> None:
     for label, seconds in timings.items():
         print(f'| {label} | {seconds:.2f} | {samples / seconds:,.0f} | '
               f'{seconds / base_s:.2f} |')
-    print(f'\npeak RSS of the CLI run: {rss:.0f} MiB (its files process: {child_rss:.0f} MiB)')
+    print(f'\npeak RSS of the CLI run: {rss:.0f} MiB (its largest child, the files process: '
+          f'{child_rss:.0f} MiB)')
     print('\nwhere the time goes (stage by stage, µs per sample):')
     for stage, seconds in breakdown(path, params_file, urdf).items():
         print(f'  {stage:62s} {seconds / samples * 1e6:7.1f}')
