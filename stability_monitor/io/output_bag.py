@@ -100,14 +100,12 @@ class OutputBag:
 def warm_up() -> None:
     """Make now what the output bag's first batch would make (a tenth of a second).
 
-    ``rosbags``' type store, its serializers of the messages built through it (the
-    robot's description, the markers' and ``/tf``'s templates) and the schemas' texts.
-    The files process does this while it waits for its spec.
+    ``rosbags``' type store and its serializers of the messages built through it (the
+    robot's description, the markers' and ``/tf``'s templates), which it keeps. (Not the
+    schemas' texts: it makes those anew for each call, a millisecond.) The files process
+    does this while it waits for its spec.
     """
     store = typestore()
     string('')
     serialize_markers(0, 'world', [(0, (0.0, 0.0, 0.0))] * len(POINTS), 0, [])
     store.serialize_cdr(store.types[TF_MESSAGE](transforms=[]), TF_MESSAGE)
-    for msgtype in {s.msgtype for s in streams(('contact',))} | {POLYGON, MARKER_ARRAY,
-                                                                  TF_MESSAGE, STRING}:
-        store.generate_msgdef(msgtype, ros_version=2)
