@@ -401,12 +401,11 @@ class FilesProcess:
 
     def _draw(self, summary: FilesSummary) -> None:
         """The figure by the figure's process, or here if there is none or it died."""
-        figure, self._figure = self._figure, None
-        if summary.figure is None or figure is None:
-            if figure is not None:
-                figure.stop()
+        if summary.figure is None or self._figure is None:
+            self._stop_figure()
             draw_figure(summary, self._spec)
             return
+        figure, self._figure = self._figure, None
         plot = self._spec.out_dir / 'stability.png'
         answer = None
         try:

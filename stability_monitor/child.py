@@ -167,11 +167,7 @@ _IOV_MAX = 1024
 def _write(fd: int, parts: list[memoryview]) -> None:
     views = [part.cast('B') for part in parts if part.nbytes]
     while views:
-        written = os.writev(fd, views[:_IOV_MAX])
-        while views and written >= views[0].nbytes:
-            written -= views.pop(0).nbytes
-        if written:
-            views[0] = views[0][written:]
+        _advance(views, os.writev(fd, views[:_IOV_MAX]))
 
 
 def _read(fd: int, buffers: list[bytearray]) -> list[bytearray]:
@@ -180,11 +176,16 @@ def _read(fd: int, buffers: list[bytearray]) -> list[bytearray]:
         got = os.readv(fd, views[:_IOV_MAX])
         if not got:
             raise EOFError('the other end of the pipe is gone')
-        while views and got >= views[0].nbytes:
-            got -= views.pop(0).nbytes
-        if got:
-            views[0] = views[0][got:]
+        _advance(views, got)
     return buffers
+
+
+def _advance(views: list[memoryview], done: int) -> None:
+    """Drop from ``views`` the ``done`` bytes a ``writev``/``readv`` call went through."""
+    while views and done >= views[0].nbytes:
+        done -= views.pop(0).nbytes
+    if done:
+        views[0] = views[0][done:]
 
 
 def may_start() -> bool:
