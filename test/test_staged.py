@@ -14,7 +14,10 @@ either: ``analyze`` measures in one process and finishes in another (``detach``)
 from __future__ import annotations
 
 import dataclasses
+import os
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -81,7 +84,8 @@ def _run(events: list[InputEvent], capacity: int, change_at: int | None,
     """
     params = load_params(PARAMS)
     params = dataclasses.replace(params, base=dataclasses.replace(params.base, source=source))
-    monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=not detached)
+    monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=not detached,
+                               staging_only=detached)
     parts: list[Criteria] = []
     if detached:
         finishing = StabilityMonitor(RobotModel(URDF), params)
@@ -155,6 +159,51 @@ def test_rows_do_not_depend_on_the_monitor_that_finishes_them(messy: list[InputE
         assert there.keys() == here.keys()
         for name, values in here.items():
             assert values.tobytes() == there[name].tobytes(), (capacity, name)
+
+
+#: In a fresh interpreter (this one has loaded every kernel): the kernels a monitor loads
+#: when made, and those it loads after, while it stages and detaches the example bag's rows.
+_LOADS = """
+import sys
+from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
+from stability_monitor.core import kernels
+from stability_monitor.io.bag import InputBag
+from helpers import PARAMS, ROOT, URDF
+
+def loaded():
+    return {name for name, kernel in vars(kernels).items()
+            if hasattr(kernel, 'overloads') and kernel.overloads}
+
+params = load_params(PARAMS)
+monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=False,
+                           staging_only=sys.argv[1] == 'staging')
+made = loaded()
+session = InputSession(monitor, lambda rows, arrivals: None, capacity=256,
+                       keep_failed_rows=True, finish=monitor.detach)
+with InputBag(ROOT / 'examples' / 'demo_full', params) as bag:
+    for event in bag.events():
+        event.feed(session)
+session.finish()
+print(session.measured, ' '.join(sorted(made)), ' '.join(sorted(loaded() - made)), sep='|')
+"""
+
+
+def test_a_staging_monitor_loads_only_the_kernels_it_calls() -> None:
+    """``analyze``'s reading process stages and detaches its rows: its monitor loads the
+    two kernels that staging calls, and no other while it stages a bag."""
+    runs = {}
+    for mode in ('staging', 'all'):
+        done = subprocess.run([sys.executable, '-c', _LOADS, mode], capture_output=True,
+                              text=True, timeout=300, check=True,
+                              env={**os.environ, 'PYTHONPATH': os.pathsep.join(
+                                  [str(ROOT / 'test'), str(ROOT)])})
+        rows, made, after = done.stdout.strip().splitlines()[-1].split('|')
+        runs[mode] = (int(rows), set(made.split()), set(after.split()))
+    staging, full = runs['staging'], runs['all']
+    assert staging[0] == full[0] > 1000
+    assert staging[1] == {'joint_vectors', 'odometry_values'}
+    assert staging[2] == set()
+    assert {'base_rows', 'contact_rows', 'measured_row'} <= full[1]  # the test can fail
 
 
 def test_a_monitor_that_detaches_cannot_reset(messy: list[InputEvent]) -> None:

@@ -144,6 +144,10 @@ class StabilityMonitor:
         params: Validated parameters; every frame they name is checked against the URDF.
         load_criteria: Load the criteria kernel now (without: at the first :meth:`finish`,
             for a monitor that only detaches its batches).
+        staging_only: The monitor only stages rows and detaches them (:meth:`detach`; as
+            in ``analyze``'s reading process): with odometry, only the kernels that stage
+            a row are loaded now, the others at their first use. (The stance-foot base
+            measures every sample: all of them then.)
 
     Raises:
         ConfigError: a frame named in the parameters is not in the URDF, or the base frame
@@ -151,7 +155,7 @@ class StabilityMonitor:
     """
 
     def __init__(self, model: RobotModel, params: Params, *,
-                 load_criteria: bool = True) -> None:
+                 load_criteria: bool = True, staging_only: bool = False) -> None:
         self.robot = model
         self.params = params
         self.model = model.model
@@ -244,25 +248,41 @@ class StabilityMonitor:
         self._detaching = False  # detach() was called: another monitor has the state
         # The compiled kernels now, not when the first sample arrives.
         self.compiled_kernel = warm_up() if load_criteria else False
-        self.compiled_kernel |= self._warm_up()
+        self.compiled_kernel |= self._warm_up(staging_only and not self._stance_mode)
 
-    def _warm_up(self) -> bool:
+    def _warm_up(self, staging_only: bool) -> bool:
         """Load (or compile) the kernels of :meth:`measure`, with the types it calls them.
 
-        The staged path runs on no row; the per-sample kernels (the stance foot's path,
-        :meth:`fill_row`) and the filters' steps are called on plain arrays, the joints'
-        with read-only ones too (as decoded from a bag's buffer); and the quaternions of
-        the output bag's ``/tf`` (the files' process loads them).
+        Those that stage a row: the joints' (on plain arrays and on read-only ones, as
+        decoded from a bag's buffer) and the odometry's; unless ``staging_only``, then
+        the others: the staged path runs on no row; the per-sample kernels (the stance
+        foot's path, :meth:`fill_row`) and the filters' steps are called on plain arrays;
+        and the quaternions of the output bag's ``/tf`` (the files' process loads them).
+        Loading one from numba's cache takes 3-25 ms, the first of a process 0.15-0.25 s
+        more (numba's own start).
 
         Returns:
             Whether a kernel had to be compiled.
         """
-        compiled = (kernels.base_rows, kernels.contact_rows, kernels.measured_row,
-                    kernels.contact_states, kernels.joint_vectors, kernels.odometry_values,
-                    kernels.wrench_states, kernels.differentiate_step, kernels.low_pass_step,
-                    kernels.joint_angles, kernels.quaternions_of_rotations,
-                    kernels.stance_fixed_rows)
+        staging = (kernels.joint_vectors, kernels.odometry_values)
+        compiled = staging + (
+            () if staging_only else
+            (kernels.base_rows, kernels.contact_rows, kernels.measured_row,
+             kernels.contact_states, kernels.wrench_states, kernels.differentiate_step,
+             kernels.low_pass_step, kernels.joint_angles, kernels.quaternions_of_rotations,
+             kernels.stance_fixed_rows))
         before = cache_misses(compiled)
+        index = np.zeros(1, dtype=np.intp)
+        read_only = np.zeros(1)  # as decoded from a bag's buffer
+        read_only.flags.writeable = False
+        for positions in (np.zeros(1), read_only):
+            for velocities in (np.zeros(1), read_only):
+                kernels.joint_vectors(positions, velocities, index, index, index,
+                                      np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
+        kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                                np.zeros(3), 1.0, np.empty(13))
+        if staging_only:
+            return cache_misses(compiled) > before
         staged = _Staged(1, len(self.contacts), self.model.nq, self.model.nv)
         self._measure_staged(staged, self.new_batch(1), 0)
         kernels.stance_fixed_rows(0, staged.stance, staged.q, staged.v, staged.a,
@@ -282,15 +302,6 @@ class StabilityMonitor:
                              batch.force, batch.torque, batch.origin, batch.contact_total,
                              batch.plane_point, batch.plane_normal, batch.sole_xy,
                              batch.sole_count, batch.single_sole)
-        index = np.zeros(1, dtype=np.intp)
-        read_only = np.zeros(1)  # as decoded from a bag's buffer
-        read_only.flags.writeable = False
-        for positions in (np.zeros(1), read_only):
-            for velocities in (np.zeros(1), read_only):
-                kernels.joint_vectors(positions, velocities, index, index, index,
-                                      np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
-        kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
-                                np.zeros(3), 1.0, np.empty(13))
         kernels.wrench_states(np.zeros((1, 6)), np.ones(1, dtype=np.bool_), 1.0, 1.0,
                               np.zeros(1, dtype=np.int8))
         Differentiator(1.0).update(np.zeros(1), 1e-3)
