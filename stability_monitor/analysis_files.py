@@ -10,10 +10,12 @@ the events. ``events.csv`` and the figure are written at :meth:`AnalysisFiles.cl
 cores the files are written while the next batches are measured: each batch goes through
 a pipe (pickled; :class:`.child.Child`), sent by a thread so that the analysis does not
 wait for the child, and the child sends back what :meth:`~AnalysisFiles.close` returns or
-the error that stopped it, with the figure's data. The figure is drawn by a third
-process (:func:`.child.serve_figure`), which has imported matplotlib meanwhile on the CPU
-time the two others leave; without one, by this process (importing matplotlib while the
-child finishes). With :attr:`FilesSpec.finish_rows` the
+the error that stopped it. The figure is drawn by a third process, which the child
+started (:func:`.child.serve_files`) and which has imported matplotlib meanwhile on the
+CPU time the two others leave (:func:`.child.serve_figure`): the child hands it the
+figure's data when the last row is in, closes its files while it draws, and answers
+when the figure is written; without that process (it could not start, or died), the
+child draws it. With :attr:`FilesSpec.finish_rows` the
 batches come as the session measured them (:class:`~.core.monitor.DetachedRows`, about
 2 kB a row) and the child's own monitor computes them (the staged rows, then the
 criteria): that work moves to the second core, which writing the files alone left half
@@ -37,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .child import FILES, PROCESS_MIN_ROWS, Child, early_figure_child, may_start, recv, send
+from .child import PROCESS_MIN_ROWS, Child, files_child, may_start, recv, send
 from .core.criteria import Criteria
 from .core.diagnostics import summarize
 from .core.errors import StabilityMonitorError, describe
@@ -68,7 +70,7 @@ class FilesSummary:
         events_csv: Path of ``events.csv`` (None until written).
         problems: How many rows each diagnostic flags (:func:`.diagnostics.summarize`).
         figure: The figure's data, when :meth:`AnalysisFiles.close` left the drawing to
-            the caller (the files process does: :class:`FilesProcess` then has it drawn).
+            the caller (the files process does when another process draws it).
     """
 
     rows: int = 0
@@ -151,6 +153,7 @@ class AnalysisFiles:
         if spec.write_plot:  # matplotlib when the figure is drawn (draw_figure)
             self.figure = FigureData(spec.contacts, self.columns, spec.expected_rows)
         self.summary = FilesSummary(min_margins={p.name: None for p in POINTS})
+        self._ended = False  # end_events() was called
         self.detector = EventDetector(spec.params.events, spec.contacts,
                                       [c.support for c in spec.params.contacts], spec.weight)
         self._margin_columns = [self.columns.index(f'{p.csv}_margin') - 2 for p in POINTS]
@@ -223,21 +226,31 @@ class AnalysisFiles:
     def close(self, draw: bool = True) -> FilesSummary:
         """Finish the files.
 
-        The events still going on end; ``events.csv`` is written, and the figure if
-        there is a row: drawn, or with ``draw=False`` its data in the summary, for
-        :func:`draw_figure`.
+        The events still going on end (:meth:`end_events`); ``events.csv`` is written,
+        and the figure if there is a row: drawn, or with ``draw=False`` its data left in
+        the summary, for :func:`draw_figure`.
         """
-        summary = self.summary
-        summary.events.extend(self.detector.finish())
-        summary.events.sort(key=Event.order)  # one order, whatever the batches
+        summary = self.end_events()
         with _writing():
             self.abort()
             summary.events_csv = self.spec.out_dir / 'events.csv'
             write_events(summary.events_csv, summary.events)
+            if draw:
+                draw_figure(summary, self.spec)
+        return summary
+
+    def end_events(self) -> FilesSummary:
+        """End the events still going on; the figure's data (if a row) into the summary.
+
+        After the last row: what the figure needs, before the files are closed.
+        """
+        summary = self.summary
+        if not self._ended:
+            self._ended = True
+            summary.events.extend(self.detector.finish())
+            summary.events.sort(key=Event.order)  # one order, whatever the batches
             if self.figure is not None and summary.rows:
                 summary.figure = self.figure
-                if draw:
-                    draw_figure(summary, self.spec)
         return summary
 
     def abort(self) -> None:
@@ -283,8 +296,12 @@ def load_kernels() -> None:
     output_bag.warm_up()
 
 
-def _serve(inbox: Connection, outbox: Connection) -> None:
-    """The child process: a :class:`FilesSpec`, then :class:`AnalysisFiles` fed from ``inbox``."""
+def serve(inbox: Connection, outbox: Connection, figure: Child | None = None) -> None:
+    """The child process: a :class:`FilesSpec`, then :class:`AnalysisFiles` fed from ``inbox``.
+
+    ``figure``: the process that draws the figure (:func:`.child.serve_figure`), if
+    started; stopped when the spec asks for no figure, or when this one stops early.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
     with contextlib.suppress(Exception):  # else the spec's own monitor loads them
         load_kernels()
@@ -292,9 +309,14 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
     error = ''
     try:
         spec = recv(inbox)
+        if figure is not None and not spec.write_plot:
+            figure.stop()
+            figure = None
         files = AnalysisFiles(spec)
         gc.freeze()  # start-up's objects live to the end of this process (see analyze)
     except EOFError:
+        if figure is not None:
+            figure.stop()
         return
     except Exception as err:
         error = _describe(err)
@@ -304,6 +326,8 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
         except EOFError:  # the analysis died: leave the files as they are
             if files is not None:
                 files.abort()
+            if figure is not None:
+                figure.stop()
             return
         kind = message[0]
         if kind == 'add':
@@ -316,12 +340,66 @@ def _serve(inbox: Connection, outbox: Connection) -> None:
             continue
         result: Any = None
         if files is not None and not error:
-            try:  # the figure's data in the summary: drawn by another process
-                result = files.close(draw=False) if kind == 'close' else files.abort()
+            try:
+                if kind == 'close':
+                    drawer, figure = figure, None  # _close stops it, whatever happens
+                    result = _close(files, drawer)
+                else:
+                    files.abort()
             except Exception as err:
                 error = _describe(err)
+        if figure is not None:
+            figure.stop()
         send(outbox, ('error', error) if error else ('done', result))
         return
+
+
+def _close(files: AnalysisFiles, figure: Child | None) -> FilesSummary:
+    """Close ``files``, the figure drawn by ``figure`` meanwhile (or here, without it).
+
+    The figure's process gets the figure's data as soon as the events have ended, and
+    draws while the files are closed. Without that process, or when it died before it
+    answered, the figure is drawn here: the same PNG. ``figure`` is stopped or closed
+    whatever happens.
+
+    Raises:
+        FilesError: a file, the figure too, cannot be written.
+    """
+    summary = files.end_events()
+    spec = files.spec
+    plot = spec.out_dir / 'stability.png'
+    drawer = None
+    if figure is not None and summary.figure is not None:
+        try:
+            figure.send((plot, summary.figure, spec.title, summary.events))
+            drawer = figure
+        except OSError:  # it died (a broken matplotlib there?): drawn here
+            pass
+    if figure is not None and drawer is None:
+        figure.stop()
+    try:
+        files.close(draw=drawer is None)
+    except BaseException:
+        if drawer is not None:
+            drawer.stop()
+        raise
+    if drawer is None:
+        return summary
+    answer = None
+    try:
+        answer = drawer.recv()
+    except (EOFError, OSError):  # it died while drawing: drawn here
+        pass
+    finally:
+        drawer.close()
+    if answer is None:
+        draw_figure(summary, spec)
+    elif answer[0] == 'error':
+        raise FilesError(f'cannot write the analysis files: {answer[1]}')
+    else:
+        summary.plot = plot
+        summary.figure = None
+    return summary
 
 
 def _describe(err: Exception) -> str:
@@ -339,17 +417,10 @@ class FilesProcess:
             error), or died.
     """
 
-    def __init__(self, spec: FilesSpec, child: Child | None = None,
-                 figure: Child | None = None) -> None:
-        self._child = Child(*FILES) if child is None else child
+    def __init__(self, spec: FilesSpec, child: Child | None = None) -> None:
+        self._child = files_child(spec.write_plot) if child is None else child
         self._spec = spec
         self._failed = ''
-        # The figure's process (:func:`.child.serve_figure`; None: drawn here).
-        self._figure: Child | None = None
-        if spec.write_plot:
-            self._figure = early_figure_child() if figure is None else figure
-        elif figure is not None:
-            figure.stop()
         # A thread sends the messages, so that this process goes on measuring while the
         # child is busy: a batch (2-3 MB pickled) is far more than a pipe's worth, so a
         # send waits until the child has read all of it, and the child starts late (its
@@ -379,56 +450,18 @@ class FilesProcess:
         self._queue.put(('add', rows, log_times))
 
     def close(self) -> FilesSummary:
-        """Finish the files in the child, then have the figure drawn."""
-        try:
-            summary: FilesSummary = self._finish(('close',))
-        except BaseException:
-            self._stop_figure()
-            raise
-        self._draw(summary)
+        """Finish the files and the figure in the child (see :func:`serve`)."""
+        summary: FilesSummary = self._finish(('close',))
         return summary
 
     def abort(self) -> None:
         """Stop the child, leaving the files as they are."""
-        self._stop_figure()
         with contextlib.suppress(StabilityMonitorError):
             self._finish(('abort',))
-
-    def _stop_figure(self) -> None:
-        figure, self._figure = self._figure, None
-        if figure is not None:
-            figure.stop()
-
-    def _draw(self, summary: FilesSummary) -> None:
-        """The figure by the figure's process, or here if there is none or it died."""
-        if summary.figure is None or self._figure is None:
-            self._stop_figure()
-            draw_figure(summary, self._spec)
-            return
-        figure, self._figure = self._figure, None
-        plot = self._spec.out_dir / 'stability.png'
-        answer = None
-        try:
-            figure.send((plot, summary.figure, self._spec.title, summary.events))
-            answer = figure.recv()
-        except (EOFError, OSError):
-            pass  # it died (a broken matplotlib there?): drawn here, as without it
-        finally:
-            figure.close()
-        if answer is None:
-            draw_figure(summary, self._spec)
-            return
-        kind, value = answer
-        if kind == 'error':
-            raise FilesError(f'cannot write the analysis files: {value}')
-        summary.plot = plot
-        summary.figure = None
 
     def _finish(self, message: tuple[Any, ...]) -> Any:
         value = None
         self._queue.put(message)
-        if message[0] == 'close' and self._spec.write_plot and self._figure is None:
-            from . import plot  # noqa: F401 - matplotlib, while the child finishes
         self._sender.join()
         try:
             if not self._failed:
@@ -462,26 +495,20 @@ def use_process(requested: bool | None, rows: int) -> bool:
 
 
 def open_files(spec: FilesSpec, *, process: bool, robot: Any = None, fallback: bool = True,
-               child: Child | None = None, figure: Child | None = None
-               ) -> AnalysisFiles | FilesProcess:
+               child: Child | None = None) -> AnalysisFiles | FilesProcess:
     """:class:`FilesProcess` if ``process``, else :class:`AnalysisFiles` (with ``robot``).
 
-    ``child``, ``figure``: a files process and a figure process started already
-    (:func:`.child.early_files_child`, :func:`.child.early_figure_child`), used if
-    ``process``, else stopped. A child that cannot be started (no ``sys.executable``,
+    ``child``: a files process started already (:func:`.child.early_files_child`), used
+    if ``process``, else stopped. A child that cannot be started (no ``sys.executable``,
     no processes left) falls back to this process with ``fallback``, else raises
     :class:`FilesError`.
     """
-    if not process:
-        for started in (child, figure):
-            if started is not None:
-                started.stop()
+    if not process and child is not None:
+        child.stop()
     if process:
         try:
-            return FilesProcess(spec, child, figure)
+            return FilesProcess(spec, child)
         except OSError as err:
-            if figure is not None:
-                figure.stop()
             if not fallback:
                 raise FilesError(f'cannot start the process writing the files ({err}); '
                                  'files_process=False writes them in this one') from err

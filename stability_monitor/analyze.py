@@ -93,8 +93,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             write_bag: bool = True, write_plot: bool = True,
             progress: Callable[[int, int], None] | None = None,
             batch_size: int = 2048, keep_table: bool = False,
-            files_process: bool | None = None, files_child: Child | None = None,
-            figure_child: Child | None = None) -> AnalysisSummary:
+            files_process: bool | None = None,
+            files_child: Child | None = None) -> AnalysisSummary:
     """Analyse a bag; write ``stability.csv``, ``events.csv`` (and ``.mcap``, ``.png``).
 
     The files are written batch by batch as the analysis goes (memory does not grow with
@@ -116,10 +116,8 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
             two cores are available and this process may start one; see
             :func:`.analysis_files.use_process`).
         files_child: That process, started beforehand (:func:`.child.early_files_child`,
-            as the CLI does before its imports); stopped if not used.
-        figure_child: The process drawing the figure beside it, started beforehand
-            (:func:`.child.early_figure_child`; else the files process starts one);
-            stopped if not used.
+            as the CLI does before its imports, with the figure's process if a figure is
+            written); stopped if not used.
 
     Raises:
         StabilityMonitorError: unreadable or truncated bag, missing topic, bad parameters
@@ -130,18 +128,17 @@ def analyze(bag_path: Path, params: Params, *, out_dir: Path, urdf: str | None =
     """
     try:
         return _analyze(bag_path, params, out_dir, urdf, write_bag, write_plot, progress,
-                        batch_size, keep_table, files_process, files_child, figure_child)
+                        batch_size, keep_table, files_process, files_child)
     except BaseException:
-        for child in (files_child, figure_child):
-            if child is not None and child.process.poll() is None:
-                child.stop()  # not handed over: the error came first
+        if files_child is not None and files_child.process.poll() is None:
+            files_child.stop()  # not handed over: the error came first
         raise
 
 
 def _analyze(bag_path: Path, params: Params, out_dir: Path, urdf: str | None,
              write_bag: bool, write_plot: bool, progress: Callable[[int, int], None] | None,
              batch_size: int, keep_table: bool, files_process: bool | None,
-             files_child: Child | None, figure_child: Child | None) -> AnalysisSummary:
+             files_child: Child | None) -> AnalysisSummary:
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     problems: Counter[str] = Counter()
@@ -155,8 +152,7 @@ def _analyze(bag_path: Path, params: Params, out_dir: Path, urdf: str | None,
                          write_bag=write_bag, write_plot=write_plot, title=bag_path.name,
                          finish_rows=process and not keep_table)
         files = open_files(spec, process=process, robot=robot,
-                           fallback=files_process is None, child=files_child,
-                           figure=figure_child)
+                           fallback=files_process is None, child=files_child)
         detach = spec.finish_rows and isinstance(files, FilesProcess)
         try:
             monitor = StabilityMonitor(robot, params, load_criteria=not detach,

@@ -1,8 +1,8 @@
 """A helper process: a fresh interpreter running one function on two pipes.
 
 ``analyze`` writes its files in such a process while it measures
-(:mod:`.analysis_files`), and draws its figure in another (:func:`serve_figure`). A fresh
-interpreter (``python -c``), not
+(:mod:`.analysis_files`, :func:`serve_files`), which has its figure drawn by another
+(:func:`serve_figure`). A fresh interpreter (``python -c``), not
 ``multiprocessing``: its spawn runs the caller's main module again, so a script calling
 ``analyze`` without an ``if __name__ == '__main__'`` guard would start analyses
 recursively.
@@ -22,8 +22,11 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-#: The files' process of ``analyze``: :func:`.analysis_files._serve`.
-FILES = ('stability_monitor.analysis_files', '_serve')
+#: The files' process of ``analyze``: :func:`serve_files`.
+FILES = ('stability_monitor.child', 'serve_files')
+
+#: The argument of :func:`serve_files` that has it start the figure's process.
+WITH_FIGURE = 'figure'
 
 #: The figure's process of ``analyze``: :func:`serve_figure`.
 FIGURE = ('stability_monitor.child', 'serve_figure')
@@ -36,19 +39,20 @@ FIGURE_NICENESS = 19
 #: second, pays off) [rows]; a shorter bag's are written in the analysis's process.
 PROCESS_MIN_ROWS = 20_000
 
-#: The child's program: ``module.function(inbox, outbox)`` on the two descriptors, then an
-#: exit without the interpreter's clean-up once the function has returned (it has closed
-#: its files and answered): tearing down what it loaded (numba, Pinocchio, matplotlib)
-#: took 0.25-0.4 s that the parent waited for. An exception still exits the usual way.
+#: The child's program: ``module.function(inbox, outbox, *args)`` on the two descriptors,
+#: then an exit without the interpreter's clean-up once the function has returned (it has
+#: closed its files and answered): tearing down what it loaded (numba, Pinocchio,
+#: matplotlib) took 0.25-0.4 s that the parent waited for. An exception still exits the
+#: usual way.
 _PROGRAM = ('import importlib, os, sys; from multiprocessing.connection import Connection; '
             'getattr(importlib.import_module(sys.argv[1]), sys.argv[2])('
             'Connection(int(sys.argv[3]), writable=False), '
-            'Connection(int(sys.argv[4]), readable=False)); '
+            'Connection(int(sys.argv[4]), readable=False), *sys.argv[5:]); '
             'sys.stdout.flush(); sys.stderr.flush(); os._exit(0)')
 
 
 class Child:
-    """Start ``module.function(inbox, outbox)`` in a new interpreter; talk to it.
+    """Start ``module.function(inbox, outbox, *args)`` in a new interpreter; talk to it.
 
     The child receives what :meth:`send` sends on its ``inbox`` and answers on its
     ``outbox`` (:func:`send`, :func:`recv`); when this process goes away, its
@@ -58,7 +62,7 @@ class Child:
         OSError: the interpreter cannot be started.
     """
 
-    def __init__(self, module: str, function: str) -> None:
+    def __init__(self, module: str, function: str, *args: str) -> None:
         to_child, inbox = os.pipe()
         outbox, from_child = os.pipe()
         package_root = str(Path(__file__).resolve().parent.parent)
@@ -73,7 +77,7 @@ class Child:
         try:
             self.process = subprocess.Popen(
                 [sys.executable, '-c', _PROGRAM, module, function, str(to_child),
-                 str(from_child)],
+                 str(from_child), *args],
                 pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL, env=env)
         except OSError:
             os.close(inbox)
@@ -103,7 +107,11 @@ class Child:
 
 
     def stop(self) -> None:
-        """Kill the child (not needed after all) and close the pipes."""
+        """Kill the child (not needed after all) and close the pipes.
+
+        What it started itself ends when it finds its pipe from the child closed (the
+        figure's process, after its imports).
+        """
         self.process.kill()
         self.process.wait()
         self._outbox.close()
@@ -199,22 +207,46 @@ def may_start() -> bool:
     return cores >= 2 and not multiprocessing.current_process().daemon
 
 
-def early_files_child(bag_dir: Path) -> Child | None:
+def early_files_child(bag_dir: Path, figure: bool = True) -> Child | None:
     """``analyze``'s files process started now, before this process's own imports.
 
-    The child imports its libraries and loads its kernels (about two seconds) while this
+    The child imports its libraries and loads its kernels (about a second) while this
     process does the same, instead of after: for a command about to analyse ``bag_dir``,
     to be handed to :func:`.analyze.analyze` (which stops it if the bag turns out too
-    short for one). None when no helper would run (:func:`may_start`), when no topic of
-    the bag's ``metadata.yaml`` counts :data:`PROCESS_MIN_ROWS` messages (so neither do
-    its joint states), or when it cannot start.
+    short for one). ``figure``: it starts the figure's process (:func:`serve_files`).
+    None when no helper would run (:func:`may_start`), when no topic of the bag's
+    ``metadata.yaml`` counts :data:`PROCESS_MIN_ROWS` messages (so neither do its joint
+    states), or when it cannot start.
     """
     if not may_start() or _most_messages(bag_dir) < PROCESS_MIN_ROWS:
         return None
     try:
-        return Child(*FILES)
+        return files_child(figure)
     except OSError:
         return None
+
+
+def files_child(figure: bool) -> Child:
+    """``analyze``'s files process (:func:`serve_files`), with the figure's if ``figure``.
+
+    Raises:
+        OSError: it cannot be started.
+    """
+    return Child(*FILES, *((WITH_FIGURE,) if figure else ()))
+
+
+def serve_files(inbox: Connection, outbox: Connection, figure: str = '') -> None:
+    """The files' process: :func:`.analysis_files.serve`, the figure's process started first.
+
+    With ``figure`` :data:`WITH_FIGURE`, before this process imports its libraries. This
+    process hands the figure's data to that one (:func:`serve_figure`) as soon as the
+    last row is in, before it closes its files, and waits for the figure: the data does
+    not go through the analysis's process.
+    """
+    drawer = early_figure_child() if figure == WITH_FIGURE else None
+    from .analysis_files import serve
+
+    serve(inbox, outbox, drawer)
 
 
 def _most_messages(bag_dir: Path) -> int:
@@ -234,7 +266,7 @@ def _most_messages(bag_dir: Path) -> int:
 
 
 def early_figure_child() -> Child | None:
-    """``analyze``'s figure process (:func:`serve_figure`), started now; None if it cannot."""
+    """The figure's process (:func:`serve_figure`), started now; None if it cannot."""
     try:
         return Child(*FIGURE)
     except OSError:
@@ -250,8 +282,9 @@ def serve_figure(inbox: Connection, outbox: Connection) -> None:
     process leave (the one waiting for the other, their start-ups) instead of after the
     last row. It imports no numba and no Pinocchio. Then it receives
     ``(path, figure data, title, events)``, draws, and answers ``('done', None)`` or
-    ``('error', what)``; it ends without drawing when the analysis closes the pipe. (The
-    drawing too runs at that niceness: by then the analysis only waits for it.)
+    ``('error', what)``; it ends without drawing when the files' process closes the pipe
+    (or is gone). (The drawing too runs at that niceness: by then the others only wait
+    for it.)
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
     with contextlib.suppress(OSError):

@@ -67,13 +67,11 @@ def events_table(summary: AnalysisSummary) -> list[str]:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from .child import early_figure_child, early_files_child
+    from .child import early_files_child
 
     # Before the imports: the files' process does its own meanwhile (a second each), and
-    # the figure's imports matplotlib on the time the two leave.
-    files_child = early_files_child(args.bag)
-    figure_child = (early_figure_child() if files_child is not None and not args.no_plot
-                    else None)
+    # the figure's, which it starts, imports matplotlib on the time the two leave.
+    files_child = early_files_child(args.bag, figure=not args.no_plot)
     from .analyze import analyze
     from .core.params import load_params
 
@@ -81,8 +79,7 @@ def _analyze(args: argparse.Namespace) -> int:
     with _progress('analyzing', 'samples', args.quiet) as progress:
         summary = analyze(args.bag, params, out_dir=args.out, urdf=args.urdf,
                           write_bag=not args.no_bag, write_plot=not args.no_plot,
-                          progress=progress, files_child=files_child,
-                          figure_child=figure_child)
+                          progress=progress, files_child=files_child)
     if not args.quiet:
         rate = summary.samples / summary.seconds if summary.seconds > 0 else 0.0
         print(f'{summary.samples} samples in {summary.seconds:.2f} s ({rate:,.0f}/s); '

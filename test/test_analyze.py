@@ -18,7 +18,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from helpers import PARAMS, URDF, configuration, place_frame, standing_joints
-from stability_monitor.analysis_files import FilesProcess
+from stability_monitor.analysis_files import AnalysisFiles, FilesProcess, FilesSpec
 from stability_monitor.analyze import analyze
 from stability_monitor.child import early_files_child
 from stability_monitor.cli import main
@@ -252,18 +252,44 @@ def test_a_dead_files_process_is_an_error(standing_bag: Path, tmp_path: Path,
                 batch_size=50)
 
 
+def _filled_files(bag_dir: Path, out_dir: Path) -> AnalysisFiles:
+    """The analysis files of ``bag_dir`` written in this process, every row in, not closed."""
+    from stability_monitor.core import InputSession, StabilityMonitor
+    from stability_monitor.io.bag import InputBag
+
+    params = load_params(PARAMS)
+    robot = RobotModel(URDF)
+    out_dir.mkdir(parents=True)
+    spec = FilesSpec(out_dir, params, robot.urdf, SAMPLES, robot.mass * params.gravity,
+                     title=bag_dir.name)
+    files = AnalysisFiles(spec, robot)  # before the monitor, as in analyze
+    session = InputSession(StabilityMonitor(robot, params), files.add, capacity=64,
+                           keep_failed_rows=True)
+    with InputBag(bag_dir, params) as bag:
+        for event in bag.events():
+            event.feed(session)
+    session.finish()
+    return files
+
+
 @pytest.mark.parametrize('figure', ['its process', 'none', 'dead'])
 def test_the_figure_is_the_same_whichever_process_draws_it(
         standing_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         figure: str) -> None:
-    """With the files in a child, the figure is drawn by a third process; without one (it
-    could not start) or when it died, by the analysis's process: the same PNG as written
-    in one process."""
+    """The files' process hands the figure to the figure's process and closes its files
+    meanwhile; without one (it could not start) or when it died, it draws the figure
+    itself: the same PNG as an analysis in one process."""
     from stability_monitor import analysis_files, child
 
     params = load_params(PARAMS)
     here = analyze(standing_bag, params, out_dir=tmp_path / 'here', files_process=False,
                    batch_size=64)
+    assert here.plot is not None
+    if figure == 'its process':  # the whole way: the files' process starts the figure's
+        there = analyze(standing_bag, params, out_dir=tmp_path / 'child', files_process=True,
+                        batch_size=64)
+        assert there.plot is not None
+        assert there.plot.read_bytes() == here.plot.read_bytes()
     drawn_here = []
     draw = analysis_files.draw_figure
 
@@ -272,20 +298,19 @@ def test_the_figure_is_the_same_whichever_process_draws_it(
         drawn_here.append(summary.figure is not None)
         draw(summary, spec)
     monkeypatch.setattr(analysis_files, 'draw_figure', draw_here)
-    started = None
-    if figure == 'none':
-        monkeypatch.setattr(analysis_files, 'early_figure_child', lambda: None)
-    elif figure == 'dead':
-        started = child.early_figure_child()
-        assert started is not None
-        started.process.kill()
-        started.process.wait()
-    there = analyze(standing_bag, params, out_dir=tmp_path / 'there', files_process=True,
-                    batch_size=64, figure_child=started)
-    assert there.plot is not None
-    assert here.plot is not None
-    assert there.plot.read_bytes() == here.plot.read_bytes()
+    # How the files' process closes (analysis_files.serve), here.
+    files = _filled_files(standing_bag, tmp_path / 'there')
+    drawer = None if figure == 'none' else child.early_figure_child()
+    if figure == 'dead':
+        assert drawer is not None
+        drawer.process.kill()
+        drawer.process.wait()
+    summary = analysis_files._close(files, drawer)
+    assert summary.plot == tmp_path / 'there' / 'stability.png'
+    assert summary.plot.read_bytes() == here.plot.read_bytes()
+    assert summary.figure is None
     assert drawn_here == ([] if figure == 'its process' else [True])
+    assert drawer is None or drawer.process.poll() is not None  # ended, not left running
 
 
 def test_the_figure_process_imports_matplotlib_at_the_lowest_priority() -> None:

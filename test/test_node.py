@@ -144,9 +144,12 @@ def live_run(recorded_short):
 
     sync_timeout 50 ms: on this shared 2-core machine the player's messages of one cycle
     at times reach the node more than the default 2 ms apart; the node then (rightly)
-    stops waiting and its numbers differ from analyze's, which saw them 0.2 ms apart. A
-    replay in which the node says it stopped waiting (its sync_timeouts counter) is
-    printed and run again, up to three times; the tests use the last.
+    stops waiting and its numbers differ from analyze's, which saw them 0.2 ms apart; or
+    one input's messages stall for longer than its timeout (odometry: 50 ms of stamps,
+    0.2 s at this speed; seen once, 22 samples) and the node (rightly) skips the samples
+    without it. A replay in which the node says it stopped waiting (its sync_timeouts
+    counter) or skipped a sample is printed and run again, up to three times; the tests
+    use the last.
     """
     folder, recording, summary = recorded_short
     for attempt in range(1, 4):
@@ -156,13 +159,16 @@ def live_run(recorded_short):
         counters = _counters(messages, node)
         assert 'sync_timeouts' in counters, node.text  # the node said how it went
         timeouts = int(counters['sync_timeouts'])
-        print(f'quarter-speed attempt {attempt}: {timeouts} sync timeouts')
-        if not timeouts:
+        skipped = int(counters.get('problem: sample skipped', 0))
+        print(f'quarter-speed attempt {attempt}: {timeouts} sync timeouts, '
+              f'{skipped} samples skipped')
+        if not timeouts and not skipped:
             break
         _report(messages, node)
     if attempt > 1:  # in the summary of the run, not only in its captured output
         warnings.warn(f'the quarter-speed live run took {attempt} replays (sync timeouts: '
-                      'the messages of a cycle reached the node more than 50 ms apart)',
+                      'the messages of a cycle reached the node more than 50 ms apart; '
+                      'or samples skipped: an input stalled beyond its timeout)',
                       stacklevel=1)
     return recording, summary, messages, node
 
