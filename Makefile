@@ -17,7 +17,7 @@ $(STAMP): setup.py
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[$(EXTRAS)]'
 	@echo 'compiling the kernels (numba, once: about 30 s)'
-	$(PY) -c 'from stability_monitor.analysis_files import load_kernels; load_kernels()'
+	$(PY) -c 'from stability_monitor.analysis_files import load_kernels; load_kernels("all")'
 	touch $(STAMP)
 
 venv: $(STAMP)

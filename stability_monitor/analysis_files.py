@@ -182,7 +182,7 @@ class AnalysisFiles:
                 with contextlib.redirect_stderr(io.StringIO()):
                     robot = RobotModel(spec.urdf)
             # After the output bag, as in the analysis's process (its frames then).
-            self.monitor = StabilityMonitor(robot, spec.params)
+            self.monitor = StabilityMonitor(robot, spec.params, preload='finishing')
 
     def add(self, rows: Criteria | DetachedRows, log_times: list[int]) -> None:
         """A batch of rows and the log time of each row's joint state.
@@ -274,15 +274,17 @@ def draw_figure(summary: FilesSummary, spec: FilesSpec) -> None:
     summary.figure = None
 
 
-def load_kernels() -> None:
+def load_kernels(preload: str = 'finishing') -> None:
     """Import what the files of an analysis need; load the kernels; make the serializers.
 
     The output bag's serializers: :func:`.io.output_bag.warm_up`.
 
-    The kernels' types do not depend on the robot: the stock humanoid's monitor loads them
-    all, and any robot's monitor is then made in milliseconds (make's warm-up compiles
-    them so once at install). The files process does this before its spec comes, while
-    the analysis starts. Not matplotlib: the figure is drawn by another process.
+    The kernels' types do not depend on the robot: the stock humanoid's monitor loads
+    those a monitor that finishes detached rows calls (``preload``, see
+    :class:`.core.monitor.StabilityMonitor`), and any robot's such monitor is then made in
+    milliseconds. The files process does this before its spec comes, while the analysis
+    starts. Not matplotlib: the figure is drawn by another process. ``make``'s warm-up
+    compiles every kernel so once at install (``preload='all'``).
     """
     from .core import RobotModel, StabilityMonitor, load_params
     from .io import output_bag, writer  # noqa: F401
@@ -290,7 +292,7 @@ def load_kernels() -> None:
     from .resources import share_path
 
     StabilityMonitor(RobotModel(share_path('urdf', 'sm_humanoid.urdf')),
-                     load_params(share_path('config', 'sm_humanoid.yaml')))
+                     load_params(share_path('config', 'sm_humanoid.yaml')), preload=preload)
     RowFormatter(('a',), 1).format(np.zeros(1, dtype=np.int64), np.ones((1, 1), dtype=bool),
                                    np.ones((1, 1)))
     output_bag.warm_up()
@@ -471,7 +473,9 @@ class FilesProcess:
         except (EOFError, OSError) as err:
             self._failed = f'the process writing the files died ({err or type(err).__name__})'
         finally:
-            code = self._child.close()
+            # Its answer is all it had to give: not waited for as it exits (30 ms, the
+            # kernel unmapping its memory), unless its exit code says what went wrong.
+            code = self._child.close(wait=bool(self._failed))
         if self._failed:
             if code:
                 self._failed += f' (exit code {code})'

@@ -155,8 +155,8 @@ def _analyze(bag_path: Path, params: Params, out_dir: Path, urdf: str | None,
                            fallback=files_process is None, child=files_child)
         detach = spec.finish_rows and isinstance(files, FilesProcess)
         try:
-            monitor = StabilityMonitor(robot, params, load_criteria=not detach,
-                                       staging_only=detach)
+            monitor = StabilityMonitor(robot, params,
+                                       preload='staging' if detach else 'all')
             contacts = monitor.contact_names
             assert contacts == spec.contacts  # the files' columns
             table = ResultTable(contacts, capacity=total) if keep_table else None

@@ -18,6 +18,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -117,10 +118,17 @@ class Child:
         self._outbox.close()
         self._inbox.close()
 
-    def close(self, timeout: float = 30.0) -> int:
-        """Close the pipes and wait for the child (killed after ``timeout``); its exit code."""
+    def close(self, timeout: float = 30.0, *, wait: bool = True) -> int:
+        """Close the pipes and wait for the child (killed after ``timeout``); its exit code.
+
+        ``wait=False``: a thread waits for it instead (it exits of itself: it answered, or
+        finds its pipe closed); 0.
+        """
         self._outbox.close()
         self._inbox.close()
+        if not wait:
+            threading.Thread(target=self.process.wait, name='child-exit', daemon=True).start()
+            return 0
         try:
             return self.process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:

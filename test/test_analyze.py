@@ -202,7 +202,7 @@ def test_a_files_process_started_early_is_used_or_stopped(standing_bag: Path,
     assert child is not None  # two cores here
     used = analyze(standing_bag, params, out_dir=tmp_path / 'used', files_process=True,
                    batch_size=64, files_child=child)
-    assert child.process.poll() == 0  # it wrote the files and exited
+    assert child.process.wait(timeout=30) == 0  # it wrote the files and exits
     for name in ('stability.csv', 'events.csv', 'stability.mcap'):
         assert (tmp_path / 'here' / name).read_bytes() == \
             (tmp_path / 'used' / name).read_bytes(), name

@@ -84,11 +84,11 @@ def _run(events: list[InputEvent], capacity: int, change_at: int | None,
     """
     params = load_params(PARAMS)
     params = dataclasses.replace(params, base=dataclasses.replace(params.base, source=source))
-    monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=not detached,
-                               staging_only=detached)
+    monitor = StabilityMonitor(RobotModel(URDF), params,
+                               preload='staging' if detached else 'all')
     parts: list[Criteria] = []
     if detached:
-        finishing = StabilityMonitor(RobotModel(URDF), params)
+        finishing = StabilityMonitor(RobotModel(URDF), params, preload='finishing')
         session = InputSession(
             monitor, lambda rows, arrivals: parts.append(
                 finishing.finish_detached(pickle.loads(pickle.dumps(rows)))),
@@ -161,10 +161,13 @@ def test_rows_do_not_depend_on_the_monitor_that_finishes_them(messy: list[InputE
             assert values.tobytes() == there[name].tobytes(), (capacity, name)
 
 
-#: In a fresh interpreter (this one has loaded every kernel): the kernels a monitor loads
-#: when made, and those it loads after, while it stages and detaches the example bag's rows.
+#: In a fresh interpreter (this one has loaded every kernel), for a base source: the
+#: kernels that the monitor staging and detaching the example bag's rows loads when it is
+#: made, then while it stages; then those the monitor finishing the rows loads when it is
+#: made, then while it finishes them (the stance-foot base: the first measures them).
 _LOADS = """
-import sys
+import pickle, sys
+from dataclasses import replace
 from stability_monitor.core import InputSession, RobotModel, StabilityMonitor, load_params
 from stability_monitor.core import kernels
 from stability_monitor.io.bag import InputBag
@@ -175,41 +178,54 @@ def loaded():
             if hasattr(kernel, 'overloads') and kernel.overloads}
 
 params = load_params(PARAMS)
-monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=False,
-                           staging_only=sys.argv[1] == 'staging')
-made = loaded()
-session = InputSession(monitor, lambda rows, arrivals: None, capacity=256,
-                       keep_failed_rows=True, finish=monitor.detach)
+params = replace(params, base=replace(params.base, source=sys.argv[1]))
+sets = [loaded()]
+monitor = StabilityMonitor(RobotModel(URDF), params, preload='staging')
+sets.append(loaded())
+batches = []
+session = InputSession(monitor, lambda rows, arrivals: batches.append(pickle.dumps(rows)),
+                       capacity=256, keep_failed_rows=True, finish=monitor.detach)
 with InputBag(ROOT / 'examples' / 'demo_full', params) as bag:
     for event in bag.events():
         event.feed(session)
 session.finish()
-print(session.measured, ' '.join(sorted(made)), ' '.join(sorted(loaded() - made)), sep='|')
+sets.append(loaded())
+finishing = StabilityMonitor(RobotModel(URDF), params, preload='finishing')
+sets.append(loaded())
+rows = sum(len(finishing.finish_detached(pickle.loads(b))) for b in batches)
+sets.append(loaded())
+print(rows, *(' '.join(sorted(b - a)) for a, b in zip(sets, sets[1:])), sep='|')
 """
 
 
-def test_a_staging_monitor_loads_only_the_kernels_it_calls() -> None:
-    """``analyze``'s reading process stages and detaches its rows: its monitor loads the
-    two kernels that staging calls, and no other while it stages a bag."""
-    runs = {}
-    for mode in ('staging', 'all'):
-        done = subprocess.run([sys.executable, '-c', _LOADS, mode], capture_output=True,
-                              text=True, timeout=300, check=True,
-                              env={**os.environ, 'PYTHONPATH': os.pathsep.join(
-                                  [str(ROOT / 'test'), str(ROOT)])})
-        rows, made, after = done.stdout.strip().splitlines()[-1].split('|')
-        runs[mode] = (int(rows), set(made.split()), set(after.split()))
-    staging, full = runs['staging'], runs['all']
-    assert staging[0] == full[0] > 1000
-    assert staging[1] == {'joint_vectors', 'odometry_values'}
-    assert staging[2] == set()
-    assert {'base_rows', 'contact_rows', 'measured_row'} <= full[1]  # the test can fail
+@pytest.mark.parametrize('source', ['odometry', 'stance_foot'])
+def test_monitors_load_the_kernels_they_call_when_made(source: str) -> None:
+    """``analyze``'s reading process stages and detaches its rows, its files process
+    finishes them: each monitor loads, when it is made, the kernels it calls, and no other
+    while it goes through a bag (with odometry, the first only the two that staging
+    calls, the second neither of those)."""
+    done = subprocess.run([sys.executable, '-c', _LOADS, source], capture_output=True,
+                          text=True, timeout=300, check=True,
+                          env={**os.environ, 'PYTHONPATH': os.pathsep.join(
+                              [str(ROOT / 'test'), str(ROOT)])})
+    rows, staging, staged, finishing, finished = done.stdout.strip().splitlines()[-1].split('|')
+    assert int(rows) > 1000
+    assert staged == finished == ''  # nothing loaded while going through the bag
+    if source == 'odometry':
+        assert staging.split() == ['joint_vectors', 'odometry_values']
+        assert {'base_rows', 'contact_rows', 'criteria_rows'} <= set(finishing.split())
+        assert not {'joint_vectors', 'odometry_values', 'measured_row'} & set(
+            finishing.split())  # the test can fail: the first monitor did not load these
+    else:  # every sample measured by the first: the second computes the criteria
+        assert {'measured_row', 'joint_vectors'} <= set(staging.split())
+        assert 'criteria_rows' not in staging.split()
+        assert 'criteria_rows' in finishing.split()
 
 
 def test_a_monitor_that_detaches_cannot_reset(messy: list[InputEvent]) -> None:
     """The monitor finishing the batches would not know: refused, not silently wrong."""
     params = load_params(PARAMS)
-    monitor = StabilityMonitor(RobotModel(URDF), params, load_criteria=False)
+    monitor = StabilityMonitor(RobotModel(URDF), params, preload='staging')
     session = InputSession(monitor, lambda rows, arrivals: None, capacity=16,
                            finish=monitor.detach)
     for event in messy[:400]:

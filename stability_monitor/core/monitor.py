@@ -95,6 +95,9 @@ class _Staged:
 
 #: What :meth:`StabilityMonitor.measure` writes into a staged row: all that
 #: :meth:`StabilityMonitor.complete` needs of it (the rest it computes).
+#: What a monitor may load when it is made (``StabilityMonitor(preload=...)``).
+PRELOADS = ('all', 'staging', 'finishing')
+
 _STAGED_INPUTS = ('rows', 'stamps', 'restarts', 'dts', 'flags', 'use_message', 'q', 'v',
                   'odometry_stamps', 'odometry', 'wrenches', 'has_wrench', 'wrench_frames')
 
@@ -142,12 +145,11 @@ class StabilityMonitor:
     Args:
         model: The robot model.
         params: Validated parameters; every frame they name is checked against the URDF.
-        load_criteria: Load the criteria kernel now (without: at the first :meth:`finish`,
-            for a monitor that only detaches its batches).
-        staging_only: The monitor only stages rows and detaches them (:meth:`detach`; as
-            in ``analyze``'s reading process): with odometry, only the kernels that stage
-            a row are loaded now, the others at their first use. (The stance-foot base
-            measures every sample: all of them then.)
+        preload: The compiled kernels loaded now, for what the monitor will do (any other
+            loads at its first use; see :data:`PRELOADS`): ``'all'``; ``'staging'``, it
+            measures samples and detaches its batches (:meth:`detach`, as ``analyze``'s
+            reading process); ``'finishing'``, it finishes batches another detached
+            (:meth:`finish_detached`, as ``analyze``'s files process).
 
     Raises:
         ConfigError: a frame named in the parameters is not in the URDF, or the base frame
@@ -155,7 +157,9 @@ class StabilityMonitor:
     """
 
     def __init__(self, model: RobotModel, params: Params, *,
-                 load_criteria: bool = True, staging_only: bool = False) -> None:
+                 preload: str = 'all') -> None:
+        if preload not in PRELOADS:
+            raise ValueError(f'preload {preload!r} is not one of {", ".join(PRELOADS)}')
         self.robot = model
         self.params = params
         self.model = model.model
@@ -246,48 +250,57 @@ class StabilityMonitor:
         self._weight = np.array([0.0, 0.0, self.mass * self.gravity])
         self.time_jumps = 0
         self._detaching = False  # detach() was called: another monitor has the state
-        # The compiled kernels now, not when the first sample arrives.
-        self.compiled_kernel = warm_up() if load_criteria else False
-        self.compiled_kernel |= self._warm_up(staging_only and not self._stance_mode)
+        # The compiled kernels now, not when the first sample arrives. A monitor that
+        # stages with the stance-foot base measures every sample: all of them then, but
+        # the criteria's.
+        self.compiled_kernel = warm_up() if preload != 'staging' else False
+        self.compiled_kernel |= self._warm_up(
+            'all' if preload == 'staging' and self._stance_mode else preload)
 
-    def _warm_up(self, staging_only: bool) -> bool:
+    def _warm_up(self, preload: str) -> bool:
         """Load (or compile) the kernels of :meth:`measure`, with the types it calls them.
 
-        Those that stage a row: the joints' (on plain arrays and on read-only ones, as
-        decoded from a bag's buffer) and the odometry's; unless ``staging_only``, then
-        the others: the staged path runs on no row; the per-sample kernels (the stance
-        foot's path, :meth:`fill_row`) and the filters' steps are called on plain arrays;
-        and the quaternions of the output bag's ``/tf`` (the files' process loads them).
         Loading one from numba's cache takes 3-25 ms, the first of a process 0.15-0.25 s
-        more (numba's own start).
+        more (numba's own start). With ``preload`` (see :meth:`__init__`):
+
+        * ``'staging'``: those that stage a row, the joints' (on plain arrays and on
+          read-only ones, as decoded from a bag's buffer) and the odometry's;
+        * ``'finishing'``: those of the staged rows (the staged path on no row) and the
+          quaternions of the output bag's ``/tf``;
+        * ``'all'``: both, and the per-sample kernels (the stance foot's path,
+          :meth:`fill_row`) and the filters' steps, on plain arrays.
 
         Returns:
             Whether a kernel had to be compiled.
         """
         staging = (kernels.joint_vectors, kernels.odometry_values)
-        compiled = staging + (
-            () if staging_only else
-            (kernels.base_rows, kernels.contact_rows, kernels.measured_row,
-             kernels.contact_states, kernels.wrench_states, kernels.differentiate_step,
-             kernels.low_pass_step, kernels.joint_angles, kernels.quaternions_of_rotations,
-             kernels.stance_fixed_rows))
+        finishing = (kernels.base_rows, kernels.contact_rows, kernels.stance_fixed_rows,
+                     kernels.quaternions_of_rotations)
+        compiled = {'staging': staging, 'finishing': finishing}.get(preload, (
+            *staging, *finishing, kernels.measured_row, kernels.contact_states,
+            kernels.wrench_states, kernels.differentiate_step, kernels.low_pass_step,
+            kernels.joint_angles))
         before = cache_misses(compiled)
-        index = np.zeros(1, dtype=np.intp)
-        read_only = np.zeros(1)  # as decoded from a bag's buffer
-        read_only.flags.writeable = False
-        for positions in (np.zeros(1), read_only):
-            for velocities in (np.zeros(1), read_only):
-                kernels.joint_vectors(positions, velocities, index, index, index,
-                                      np.zeros(1, dtype=np.bool_), np.zeros(1), np.zeros(1))
-        kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
-                                np.zeros(3), 1.0, np.empty(13))
-        if staging_only:
+        if preload != 'finishing':
+            index = np.zeros(1, dtype=np.intp)
+            read_only = np.zeros(1)  # as decoded from a bag's buffer
+            read_only.flags.writeable = False
+            for positions in (np.zeros(1), read_only):
+                for velocities in (np.zeros(1), read_only):
+                    kernels.joint_vectors(positions, velocities, index, index, index,
+                                          np.zeros(1, dtype=np.bool_), np.zeros(1),
+                                          np.zeros(1))
+            kernels.odometry_values(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                                    np.zeros(3), 1.0, np.empty(13))
+        if preload != 'staging':
+            staged = _Staged(1, len(self.contacts), self.model.nq, self.model.nv)
+            self._measure_staged(staged, self.new_batch(1), 0)
+            kernels.stance_fixed_rows(0, staged.stance, staged.q, staged.v, staged.a,
+                                      staged.placements, staged.sole_motion, staged.fixed_v,
+                                      staged.fixed_a)
+            kernels.quaternions_of_rotations(np.zeros((1, 3, 3)), np.empty((1, 4)))  # /tf
+        if preload != 'all':
             return cache_misses(compiled) > before
-        staged = _Staged(1, len(self.contacts), self.model.nq, self.model.nv)
-        self._measure_staged(staged, self.new_batch(1), 0)
-        kernels.stance_fixed_rows(0, staged.stance, staged.q, staged.v, staged.a,
-                                  staged.placements, staged.sole_motion, staged.fixed_v,
-                                  staged.fixed_a)
         batch = MeasuredBatch(1, 1, 1)
         placements, wrenches = np.zeros((2, 1, 4, 4)), np.zeros((1, 6))
         flag = np.zeros(1, dtype=np.bool_)
@@ -307,7 +320,6 @@ class StabilityMonitor:
         Differentiator(1.0).update(np.zeros(1), 1e-3)
         MatchedLowPass(1.0).update(np.zeros(1), 1e-3)
         self.robot.joint_positions_of(self._neutral)
-        kernels.quaternions_of_rotations(np.zeros((1, 3, 3)), np.empty((1, 4)))  # for /tf
         return cache_misses(compiled) > before
 
     def new_batch(self, capacity: int) -> MeasuredBatch:
