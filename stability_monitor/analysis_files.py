@@ -17,7 +17,7 @@ figure's data when the last row is in, closes its files while it draws, and answ
 when the figure is written; without that process (it could not start, or died), the
 child draws it. With :attr:`FilesSpec.finish_rows` the
 batches come as the session measured them (:class:`~.core.monitor.DetachedRows`, about
-2 kB a row) and the child's own monitor computes them (the staged rows, then the
+1 kB a Talos row) and the child's own monitor computes them (the staged rows, then the
 criteria): that work moves to the second core, which writing the files alone left half
 idle.
 """
@@ -424,7 +424,7 @@ class FilesProcess:
         self._spec = spec
         self._failed = ''
         # A thread sends the messages, so that this process goes on measuring while the
-        # child is busy: a batch (2-3 MB pickled) is far more than a pipe's worth, so a
+        # child is busy: a batch (1-2 MB) is far more than a pipe's worth, so a
         # send waits until the child has read all of it, and the child starts late (its
         # imports, the URDF: about a second) and falls behind at times. At most
         # QUEUED_BATCHES wait, which bounds the memory.
@@ -483,7 +483,7 @@ class FilesProcess:
         return value
 
 
-#: Batches handed to the files' process that may wait to be sent (at most ~3 MB each).
+#: Batches handed to the files' process that may wait to be sent (about 2 MB each).
 QUEUED_BATCHES = 4
 
 

@@ -139,7 +139,7 @@ class Child:
 def send(connection: Connection, message: Any) -> None:
     """Pickle ``message`` to ``connection``, its arrays' memory written as it is.
 
-    Pickle protocol 5 with the arrays out of band: a batch's arrays (4 MB for 2048 Talos
+    Pickle protocol 5 with the arrays out of band: a batch's arrays (2.2 MB for 2048 Talos
     rows) go from their own memory into the pipe, not copied into a pickle first (that
     copy cost the analysis 5 us a row, a seventh of its work). The frame: the number of
     parts and their sizes (little-endian u64), then the pickle and each array's bytes,

@@ -33,6 +33,7 @@ from stability_monitor.core.flags import (
     TIME_JUMP,
     WRENCH_INVALID,
 )
+from stability_monitor.core.monitor import DetachedRows
 from stability_monitor.core.samples import JointStateSample, WrenchSample
 from stability_monitor.io.bag import InputBag, InputEvent
 
@@ -76,11 +77,13 @@ def messy() -> list[InputEvent]:
 
 
 def _run(events: list[InputEvent], capacity: int, change_at: int | None,
-         source: str = 'odometry', detached: bool = False) -> dict[str, np.ndarray]:
+         source: str = 'odometry', detached: bool = False,
+         forms: list[tuple[bool, int]] | None = None) -> dict[str, np.ndarray]:
     """Every field of every row, in order, with a runtime parameter changed mid-stream.
 
     ``detached``: each batch detached, pickled (as to the files' process) and finished by
-    a second monitor.
+    a second monitor; into ``forms``, per batch, whether its rows were left out (every
+    row staged or failed) and how many failed.
     """
     params = load_params(PARAMS)
     params = dataclasses.replace(params, base=dataclasses.replace(params.base, source=source))
@@ -89,10 +92,13 @@ def _run(events: list[InputEvent], capacity: int, change_at: int | None,
     parts: list[Criteria] = []
     if detached:
         finishing = StabilityMonitor(RobotModel(URDF), params, preload='finishing')
-        session = InputSession(
-            monitor, lambda rows, arrivals: parts.append(
-                finishing.finish_detached(pickle.loads(pickle.dumps(rows)))),
-            capacity=capacity, keep_failed_rows=True, finish=monitor.detach)
+
+        def finish(rows: DetachedRows, arrivals: list[int]) -> None:
+            if forms is not None:
+                forms.append((rows.batch is None, _failed(rows)))
+            parts.append(finishing.finish_detached(pickle.loads(pickle.dumps(rows))))
+        session = InputSession(monitor, finish, capacity=capacity, keep_failed_rows=True,
+                               finish=monitor.detach)
     else:
         session = InputSession(monitor, lambda criteria, arrivals: parts.append(criteria),
                                capacity=capacity, keep_failed_rows=True)
@@ -108,6 +114,14 @@ def _run(events: list[InputEvent], capacity: int, change_at: int | None,
     polygon = rows['polygon']
     polygon[np.arange(polygon.shape[1]) >= rows['polygon_count'][:, None]] = np.nan
     return rows
+
+
+def _failed(rows: DetachedRows) -> int:
+    """How many of the detached rows failed (as the detaching monitor knows)."""
+    if rows.batch is not None:
+        return int(((rows.batch.flags[:rows.size] & FAILED) != 0).sum())
+    assert rows.failed is not None
+    return rows.failed.shape[1]
 
 
 def _rows(parts: list[np.ndarray]) -> np.ndarray:
@@ -155,10 +169,16 @@ def test_rows_do_not_depend_on_the_monitor_that_finishes_them(messy: list[InputE
     here = _run(messy, 64, None, source)
     assert ((here['flags'] & TIME_JUMP) != 0).sum() == 1
     for capacity in (7, 64):
-        there = _run(messy, capacity, None, source, detached=True)
+        forms: list[tuple[bool, int]] = []
+        there = _run(messy, capacity, None, source, detached=True, forms=forms)
         assert there.keys() == here.keys()
         for name, values in here.items():
             assert values.tobytes() == there[name].tobytes(), (capacity, name)
+        # With odometry the rows travel as their stamps and failures only (failures
+        # among them); the stance-foot base measures them here: they travel whole.
+        left_out = {slim for slim, _ in forms}
+        assert left_out == ({True} if source == 'odometry' else {False}), capacity
+        assert sum(failed for _, failed in forms) == ((here['flags'] & FAILED) != 0).sum() > 0
 
 
 #: In a fresh interpreter (this one has loaded every kernel), for a base source: the

@@ -58,10 +58,12 @@ class MeasuredBatch:
         self.sole_xy = np.full((n, max_sole_vertices, 2), np.nan)
         self.sole_count = np.zeros(n, dtype=np.int64)
         self.single_sole = np.zeros(n, dtype=bool)  # the soles are one ordered polygon
+        self.failed_rows: list[int] = []  # the rows made by failed(), in order
 
     def clear(self) -> None:
         """Empty the batch (rows are overwritten as they are filled)."""
         self.size = 0
+        self.failed_rows = []
 
     def head(self) -> MeasuredBatch:
         """A copy of the rows filled so far, as a batch of that capacity (full)."""
@@ -69,23 +71,28 @@ class MeasuredBatch:
         copy = object.__new__(MeasuredBatch)
         for name, value in vars(self).items():  # every array holds one entry a row
             setattr(copy, name, value[:size].copy() if isinstance(value, np.ndarray)
-                    else value)
+                    else list(value) if isinstance(value, list) else value)
         copy.capacity = size
         return copy
 
     def failed(self, stamp_ns: int) -> None:
         """Append a row for an instant that could not be measured."""
         i = self.size
-        self.stamp_ns[i] = stamp_ns
-        self.flags[i] = FAILED
-        self.active[i] = False
-        self.wrench_state[i] = WRENCH_MISSING
+        self.set_failed(i, stamp_ns)
+        self.failed_rows.append(i)
+        self.size += 1
+
+    def set_failed(self, rows: int | np.ndarray, stamps_ns: int | np.ndarray) -> None:
+        """Rows ``rows`` as :meth:`failed` makes them (stamped ``stamps_ns``)."""
+        self.stamp_ns[rows] = stamps_ns
+        self.flags[rows] = FAILED
+        self.active[rows] = False
+        self.wrench_state[rows] = WRENCH_MISSING
         for array in (self.q, self.com, self.com_velocity, self.hg, self.dhg, self.fri_wrench,
                       self.force, self.torque, self.origin, self.plane_point,
                       self.plane_normal, self.contact_total):
-            array[i] = np.nan
-        self.sole_count[i] = 0
-        self.size += 1
+            array[rows] = np.nan
+        self.sole_count[rows] = 0
 
 
 @dataclass

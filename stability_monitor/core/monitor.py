@@ -108,15 +108,20 @@ class DetachedRows:
 
     Picklable copies: ``batch``, the rows (the staged ones hold only their stamp yet), and
     ``staged``, the staged rows' inputs (empty with the stance-foot base, whose rows are
-    measured in full). Made by :meth:`StabilityMonitor.detach`,
-    finished by :meth:`StabilityMonitor.finish_detached`.
+    measured in full). When every row is staged or failed (with odometry, always) the
+    rows are not copied (half the bytes): ``batch`` is None and ``failed`` holds the
+    failed rows' indices and stamps ((2, k) int64), all that is known of them. ``size``:
+    the rows. Made by :meth:`StabilityMonitor.detach`, finished by
+    :meth:`StabilityMonitor.finish_detached`.
     """
 
-    batch: MeasuredBatch
+    batch: MeasuredBatch | None
     staged: dict[str, np.ndarray]
+    size: int
+    failed: np.ndarray | None = None
 
     def __len__(self) -> int:
-        return self.batch.size
+        return self.size
 
 
 class StabilityMonitor:
@@ -430,7 +435,11 @@ class StabilityMonitor:
             n = staged.size
             inputs = {name: getattr(staged, name)[:n].copy() for name in _STAGED_INPUTS}
             staged.size = 0
-        return DetachedRows(batch.head(), inputs)
+        failed = batch.failed_rows
+        if len(inputs.get('rows', ())) + len(failed) == batch.size:  # no row measured here
+            rows = np.array(failed, dtype=np.int64)
+            return DetachedRows(None, inputs, batch.size, np.stack([rows, batch.stamp_ns[rows]]))
+        return DetachedRows(batch.head(), inputs, batch.size)
 
     def _check_not_detaching(self, what: str) -> None:
         if self._detaching:
@@ -446,6 +455,14 @@ class StabilityMonitor:
         batch to batch as the other's would have.
         """
         batch = rows.batch
+        if batch is None:  # every row staged or failed (see DetachedRows)
+            batch = self.new_batch(max(rows.size, 1))
+            assert rows.failed is not None
+            batch.set_failed(rows.failed[0], rows.failed[1])
+            batch.failed_rows = rows.failed[0].tolist()
+            if rows.staged:
+                batch.stamp_ns[rows.staged['rows']] = rows.staged['stamps']
+            batch.size = rows.size
         if rows.staged:
             staged = self._staged_for(batch)
             n = len(rows.staged['stamps'])
