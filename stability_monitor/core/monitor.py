@@ -93,11 +93,11 @@ class _Staged:
         self.fixed_dhg = np.zeros((n, 6))
 
 
-#: What :meth:`StabilityMonitor.measure` writes into a staged row: all that
-#: :meth:`StabilityMonitor.complete` needs of it (the rest it computes).
 #: What a monitor may load when it is made (``StabilityMonitor(preload=...)``).
 PRELOADS = ('all', 'staging', 'finishing')
 
+#: What :meth:`StabilityMonitor.measure` writes into a staged row: all that
+#: :meth:`StabilityMonitor.complete` needs of it (the rest it computes).
 _STAGED_INPUTS = ('rows', 'stamps', 'restarts', 'dts', 'flags', 'use_message', 'q', 'v',
                   'odometry_stamps', 'odometry', 'wrenches', 'has_wrench', 'wrench_frames')
 
