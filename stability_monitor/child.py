@@ -281,6 +281,29 @@ def early_figure_child() -> Child | None:
         return None
 
 
+def die_with_parent() -> bool:
+    """Have the kernel kill this process when the one that started it ends (Linux).
+
+    The figure's process would otherwise outlive a files' process that the analysis
+    killed (an error before the hand-over) until its imports end, seconds at its
+    niceness, holding the terminal's or a pipe's stderr. Elsewhere, or if ``prctl``
+    fails, nothing changes: the process ends when it finds its pipe closed.
+
+    Returns:
+        False when the parent is gone already (this process was adopted meanwhile).
+    """
+    parent = os.getppid()
+    with contextlib.suppress(Exception):  # not Linux, no C library: as before
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+    return os.getppid() == parent and parent != 1
+
+
+#: ``prctl``'s option: the signal a process gets when its parent ends (Linux).
+_PR_SET_PDEATHSIG = 1
+
+
 def serve_figure(inbox: Connection, outbox: Connection) -> None:
     """The figure's process: matplotlib imported at the lowest priority, then the figure.
 
@@ -290,10 +313,12 @@ def serve_figure(inbox: Connection, outbox: Connection) -> None:
     process leave (the one waiting for the other, their start-ups) instead of after the
     last row. It imports no numba and no Pinocchio. Then it receives
     ``(path, figure data, title, events)``, draws, and answers ``('done', None)`` or
-    ``('error', what)``; it ends without drawing when the files' process closes the pipe
-    (or is gone). (The drawing too runs at that niceness: by then the others only wait
-    for it.)
+    ``('error', what)``; it ends without drawing when the files' process closes the pipe,
+    and at once when that process is killed (:func:`die_with_parent`). (The drawing too
+    runs at that niceness: by then the others only wait for it.)
     """
+    if not die_with_parent():
+        return  # the files' process is gone already
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
     with contextlib.suppress(OSError):
         os.nice(FIGURE_NICENESS)

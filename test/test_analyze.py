@@ -337,6 +337,32 @@ def test_the_figure_process_imports_matplotlib_at_the_lowest_priority() -> None:
     assert started.close() == 0  # no figure asked: it ends
 
 
+def test_the_figure_process_ends_with_the_process_that_started_it() -> None:
+    """Its files' process killed (by the analysis, on an error before the hand-over): the
+    figure's process ends at once, not after its imports (child.die_with_parent)."""
+    parent = subprocess.Popen(
+        [sys.executable, '-c',
+         'import subprocess, sys, time\n'
+         'child = subprocess.Popen([sys.executable, "-c", "import time; '
+         'from stability_monitor.child import die_with_parent; '
+         'print(die_with_parent(), flush=True); time.sleep(60)"])\n'
+         'print(child.pid, flush=True)\n'
+         'time.sleep(60)\n'],
+        stdout=subprocess.PIPE, text=True)
+    assert parent.stdout is not None
+    pid = int(parent.stdout.readline())
+    assert parent.stdout.readline().strip() == 'True'  # set while its parent lives
+    stat = Path(f'/proc/{pid}/stat')
+    parent.kill()
+    parent.wait()
+    for _ in range(100):  # 5 s at most; its sleep is 60 s
+        if not stat.exists() or stat.read_text().rsplit(')', 1)[1].split()[0] == 'Z':
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail('the child outlived its parent')
+
+
 def test_a_script_without_a_main_guard_can_analyze(standing_bag: Path, tmp_path: Path) -> None:
     """The files' process is a fresh interpreter, not multiprocessing's spawn (which would
     run this script again in the child)."""
