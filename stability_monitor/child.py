@@ -290,14 +290,15 @@ def die_with_parent() -> bool:
     fails, nothing changes: the process ends when it finds its pipe closed.
 
     Returns:
-        False when the parent is gone already (this process was adopted meanwhile).
+        False when the parent ended while this was being set (this process was adopted:
+        the signal would not come).
     """
     parent = os.getppid()
     with contextlib.suppress(Exception):  # not Linux, no C library: as before
         import ctypes
 
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
-    return os.getppid() == parent and parent != 1
+    return os.getppid() == parent
 
 
 #: ``prctl``'s option: the signal a process gets when its parent ends (Linux).
