@@ -234,8 +234,9 @@ def test_monitors_load_the_kernels_they_call_when_made(source: str) -> None:
     if source == 'odometry':
         assert staging.split() == ['joint_vectors', 'odometry_values']
         assert {'base_rows', 'contact_rows', 'criteria_rows'} <= set(finishing.split())
-        assert not {'joint_vectors', 'odometry_values', 'measured_row'} & set(
-            finishing.split())  # the test can fail: the first monitor did not load these
+        per_sample = {'measured_row', 'contact_states', 'wrench_states', 'differentiate_step',
+                      'low_pass_step', 'joint_angles'}  # loaded by neither monitor
+        assert not per_sample & (set(staging.split()) | set(finishing.split()))
     else:  # every sample measured by the first: the second computes the criteria
         assert {'measured_row', 'joint_vectors'} <= set(staging.split())
         assert 'criteria_rows' not in staging.split()
