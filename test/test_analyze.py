@@ -350,8 +350,9 @@ def test_the_figure_process_ends_with_the_process_that_started_it() -> None:
          'time.sleep(60)\n'],
         stdout=subprocess.PIPE, text=True)
     assert parent.stdout is not None
-    pid = int(parent.stdout.readline())
-    assert parent.stdout.readline().strip() == 'True'  # set while its parent lives
+    lines = sorted(parent.stdout.readline().strip() for _ in range(2))  # either order
+    assert lines[1] == 'True'  # set while its parent lives
+    pid = int(lines[0])
     stat = Path(f'/proc/{pid}/stat')
     parent.kill()
     parent.wait()
