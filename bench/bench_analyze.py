@@ -282,6 +282,11 @@ from stability_monitor import cli
 def report():
     status = open('/proc/self/status').read()
     print('VmHWM', status.split('VmHWM:')[1].split()[0], file=sys.stderr)
+    while True:  # the children are not waited for when they answered: their peaks count
+        try:  # only once they are (the figure's, a grandchild, through the files process)
+            os.waitpid(-1, 0)
+        except ChildProcessError:
+            break
     print('CHILD', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, file=sys.stderr)
 
 exit_now = os._exit
