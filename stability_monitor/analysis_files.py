@@ -302,23 +302,29 @@ def serve(inbox: Connection, outbox: Connection, figure: Child | None = None) ->
     """The child process: a :class:`FilesSpec`, then :class:`AnalysisFiles` fed from ``inbox``.
 
     ``figure``: the process that draws the figure (:func:`.child.serve_figure`), if
-    started; stopped when the spec asks for no figure, or when this one stops early.
+    started; stopped when the spec asks for no figure, and whenever this one ends without
+    the figure drawn.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the analysis stops the child
     with contextlib.suppress(Exception):  # else the spec's own monitor loads them
         load_kernels()
+    try:
+        _serve(inbox, outbox, figure)
+    finally:
+        if figure is not None:
+            figure.stop()  # a no-op once stopped or closed (no figure asked, _close)
+
+
+def _serve(inbox: Connection, outbox: Connection, figure: Child | None) -> None:
     files: AnalysisFiles | None = None
     error = ''
     try:
         spec = recv(inbox)
         if figure is not None and not spec.write_plot:
             figure.stop()
-            figure = None
         files = AnalysisFiles(spec)
         gc.freeze()  # start-up's objects live to the end of this process (see analyze)
     except EOFError:
-        if figure is not None:
-            figure.stop()
         return
     except Exception as err:
         error = _describe(err)
@@ -328,8 +334,6 @@ def serve(inbox: Connection, outbox: Connection, figure: Child | None = None) ->
         except EOFError:  # the analysis died: leave the files as they are
             if files is not None:
                 files.abort()
-            if figure is not None:
-                figure.stop()
             return
         kind = message[0]
         if kind == 'add':
@@ -343,15 +347,9 @@ def serve(inbox: Connection, outbox: Connection, figure: Child | None = None) ->
         result: Any = None
         if files is not None and not error:
             try:
-                if kind == 'close':
-                    drawer, figure = figure, None  # _close stops it, whatever happens
-                    result = _close(files, drawer)
-                else:
-                    files.abort()
+                result = _close(files, figure) if kind == 'close' else files.abort()
             except Exception as err:
                 error = _describe(err)
-        if figure is not None:
-            figure.stop()
         send(outbox, ('error', error) if error else ('done', result))
         return
 

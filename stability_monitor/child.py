@@ -106,12 +106,11 @@ class Child:
         """
         return recv(self._inbox)
 
-
     def stop(self) -> None:
         """Kill the child (not needed after all) and close the pipes.
 
-        What it started itself ends when it finds its pipe from the child closed (the
-        figure's process, after its imports).
+        Once stopped or closed, a no-op. What the child started itself ends with it (the
+        figure's process: :func:`die_with_parent`).
         """
         self.process.kill()
         self.process.wait()
